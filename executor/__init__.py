@@ -1,0 +1,1 @@
+"""executor: the tube-following MPC, its CasADi reference and the recovery harness."""

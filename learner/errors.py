@@ -1,0 +1,77 @@
+"""Exceptions of the learner: one root, one subclass per failure.
+
+Every exception a user can cause carries what went wrong and where (file, line, column,
+demonstration name), so the CLI can print it as it is and exit non-zero.
+"""
+
+from __future__ import annotations
+
+
+class LearnerError(Exception):
+    """Root of every error raised by :mod:`learner`."""
+
+
+class DemonstrationError(LearnerError):
+    """A demonstration file is malformed.
+
+    Attributes:
+        path: the file.
+        line: 1-based line number in the file (the header is line 1), or None.
+        column: the column name (or header cell) at fault, or None.
+        reason: what is wrong, without the location.
+    """
+
+    def __init__(
+        self, path: str, reason: str, line: int | None = None, column: str | None = None
+    ) -> None:
+        self.path = str(path)
+        self.reason = reason
+        self.line = line
+        self.column = column
+        where = self.path
+        if line is not None:
+            where += f", line {line}"
+        if column is not None:
+            where += f", column {column!r}"
+        super().__init__(f"{where}: {reason}")
+
+
+class EnvironmentFileError(LearnerError):
+    """An environment (JSON object of points of interest) is malformed."""
+
+
+class TubeError(LearnerError):
+    """A tube is malformed: schema, shapes, finiteness or a non-SPD covariance."""
+
+
+class MotionVariableError(LearnerError):
+    """Motion variables cannot be identified (e.g. demonstrations disagree on key times)."""
+
+
+class KeyTimeMismatch(MotionVariableError):
+    """Demonstrations of one set have different numbers of key times.
+
+    Attributes:
+        counts: demonstration name -> number of key times.
+    """
+
+    def __init__(self, counts: dict[str, int]) -> None:
+        self.counts = dict(counts)
+        groups: dict[int, list[str]] = {}
+        for name, n in counts.items():
+            groups.setdefault(n, []).append(name)
+        parts = "; ".join(
+            f"{n} key times: {', '.join(sorted(names))}" for n, names in sorted(groups.items())
+        )
+        super().__init__(
+            "demonstrations have different numbers of key times (contact changes + first and "
+            f"last sample): {parts}"
+        )
+
+
+class TubeConstructionError(LearnerError):
+    """A tube cannot be made for the requested environment (missing object, too few demos)."""
+
+
+class DatasetError(LearnerError):
+    """A dataset file (e.g. a LASA .mat file) is missing or malformed."""
