@@ -17,7 +17,7 @@ from typing import Protocol, cast
 
 # subcommand -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
-    "import-lasa": ("learner.commands.import_lasa", "convert LASA .mat files to demonstration CSVs"),
+    "import-lasa": ("learner.commands.import_lasa", "convert LASA .mat files to demo CSVs"),
     "vars": ("learner.commands.vars", "identify the motion variables of a demonstration set"),
     "learn": ("learner.commands.learn", "make the tube of a motion for a new environment"),
     "recognize": ("learner.commands.recognize", "recognise demonstrations by tube likelihood"),
@@ -67,7 +67,6 @@ def _available() -> dict[str, tuple[str, str]]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``pft``; returns the process exit status (0 success, 2 user error)."""
-
     argv = list(sys.argv[1:] if argv is None else argv)
     available = _available()
     parser = argparse.ArgumentParser(
