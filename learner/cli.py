@@ -24,6 +24,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "experiment": ("learner.commands.experiment", "run the paper's experiments and LASA"),
     "show-robot": ("robot_models.commands.show_robot", "draw a robot model to a PNG"),
     "recovery": ("executor.commands.recovery", "run the disturbance-recovery harness"),
+    "router": ("learner.commands.router", "run a Zenoh router (a session in router mode)"),
     "learner": ("learner.commands.service", "run the learner service on Zenoh"),
     "executor": ("executor.commands.daemon", "run the executor daemon on Zenoh"),
     "sim": ("executor.commands.sim", "run the simulated robot on Zenoh"),

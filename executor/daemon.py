@@ -1,0 +1,477 @@
+"""The executor daemon (``pft executor``): the MPC executor as a service on the bus.
+
+Inputs (subscribers; the callbacks only store the newest bytes and their arrival time, so
+nothing blocks inside Zenoh):
+
+- ``pft/<robot>/tube``: a new tube replaces the current one without a jump: the executor
+  continues from the point of the new tube nearest to the tool
+  (:meth:`executor.controller.Executor.set_tube`). A tube that fails validation (the JSON
+  schema and content checks of :func:`learner.tube.tube_from_json`, or the executor's own
+  checks: dimension, shapes) is *rejected*: the reason goes on the status (``last_error`` and
+  ``extra.tube_rejected``) and the current tube goes on. At start the daemon also queries the
+  key once, so it gets the tube even when it starts after the learner published it.
+- ``pft/<robot>/state``: the robot's measured state (binary ``pft.state/1``). Only the newest
+  is kept.
+
+The loop: every new state is stepped through the executor at once (one MPC solve) and the
+command and the status are put on ``pft/<robot>/command`` and ``pft/<robot>/status``. So the
+daemon runs at the robot's state rate (one command per state), which the robot sets to the
+executor's ``dt``.
+
+**Stale state.** When the newest state is older than ``max_state_age`` (default 100 ms, in
+wall-clock time since it arrived, so the robot's and the daemon's clocks need not agree) the
+daemon stops trusting it: every ``dt`` it sends a braking command (each joint's velocity
+target brought towards zero at its acceleration limit, positions integrated from the last
+command and held inside the position limits) and reports ``mode = "decelerating"`` with the
+state's age in ``last_error``. Once the velocities are zero it holds the last position. When
+states come back, it resumes from the measured state.
+
+**Shutdown.** SIGTERM or SIGINT sets a flag the loop checks at least every 20 ms: the loop
+returns, the subscriptions, liveliness token and session are closed, and the process exits
+(well within 2 s).
+
+The status carries ``extra``: ``state_age_ms`` (the state's arrival to the start of its
+step), ``daemon_ms`` (the state's arrival to its command being encoded, ready to put),
+``rate_hz`` (commands per second over the last second), counts of ``states``,
+``states_rejected``, ``tubes``, ``tubes_rejected``, and ``tube_rejected`` (the last
+rejection's reason) when there was one.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import logging
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Final, Protocol
+
+import numpy as np
+import zenoh
+
+from executor import codec
+from executor.errors import ExecutorError
+from executor.state import Command, RobotState, Status
+from learner import bus
+from learner.errors import LearnerError
+
+log = logging.getLogger("pft.executor")
+
+POLL_PERIOD: Final = 0.02
+"""Longest the loop sleeps without checking the stop flag and the state's age [s]."""
+
+
+class Controller(Protocol):
+    """What the daemon needs of a controller (:class:`executor.controller.Executor`)."""
+
+    def step(self, state: RobotState) -> tuple[Command, Status]:
+        """One control tick from a measured state."""
+        ...
+
+    def set_tube(self, tube: Any) -> None:
+        """Replace the tube, continuing from its nearest point."""
+        ...
+
+
+ControllerFactory = Callable[[Any, Any], Controller]
+"""``factory(robot, tube) -> Controller``; called for the first tube."""
+
+
+@dataclass(frozen=True)
+class DaemonSettings:
+    """How the daemon runs.
+
+    Attributes:
+        robot: robot name (model and key expressions).
+        dt: control period [s] (the executor's ``dt``; the braking command period).
+        max_state_age: a state older than this is stale [s] (wall clock since arrival), > 0.
+        idle_status_period: period of the status while there is no tube or no state [s].
+        tube_query_timeout: how long the start-up query for a tube waits [s].
+    """
+
+    robot: str = "athlete"
+    dt: float = 0.02
+    max_state_age: float = 0.1
+    idle_status_period: float = 0.2
+    tube_query_timeout: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("dt", "max_state_age", "idle_status_period", "tube_query_timeout"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise DaemonSettingsError(name, value)
+
+
+class DaemonSettingsError(ExecutorError):
+    """A daemon setting is out of range.
+
+    Attributes:
+        field: the setting.
+        value: the offending value.
+    """
+
+    def __init__(self, field: str, value: object) -> None:
+        self.field = field
+        self.value = value
+        super().__init__(f"daemon setting {field} = {value!r}: must be a positive number")
+
+
+class Slot:
+    """The newest payload of a subscription and its arrival time; callbacks only store.
+
+    ``put`` is what a Zenoh callback calls (a lock held for an assignment, never blocking on
+    the consumer); ``take`` hands the newest payload to the loop once.
+    """
+
+    def __init__(self, wake: threading.Event | None = None) -> None:
+        self._lock = threading.Lock()
+        self._value: tuple[bytes, float] | None = None
+        self._wake = wake
+        self.received = 0
+
+    def put(self, data: bytes, arrival: float | None = None) -> None:
+        """Store ``data`` (arrival: ``time.monotonic()`` [s], now when None)."""
+        stamp = time.monotonic() if arrival is None else arrival
+        with self._lock:
+            self._value = (data, stamp)
+            self.received += 1
+        if self._wake is not None:
+            self._wake.set()
+
+    def on_sample(self, sample: zenoh.Sample) -> None:
+        """A Zenoh subscriber callback."""
+        self.put(sample.payload.to_bytes())
+
+    def take(self) -> tuple[bytes, float] | None:
+        """The newest (payload, arrival) not yet taken, or None."""
+        with self._lock:
+            value, self._value = self._value, None
+        return value
+
+
+def _default_factory(exec_config: Any) -> ControllerFactory:
+    def make(robot: Any, tube: Any) -> Controller:
+        from executor.controller import Executor
+
+        return Executor(robot, tube, exec_config)
+
+    return make
+
+
+class DaemonCore:
+    """The daemon's logic without the bus: tubes in, states in, commands and statuses out.
+
+    Args:
+        robot: the robot model (:func:`robot_models.load`).
+        settings: the daemon settings.
+        factory: makes the controller for the first tube (default: the MPC executor with
+            ``exec_config``).
+        exec_config: the :class:`executor.config.ExecutorConfig` of the default factory.
+    """
+
+    def __init__(
+        self,
+        robot: Any,
+        settings: DaemonSettings,
+        factory: ControllerFactory | None = None,
+        exec_config: Any = None,
+    ) -> None:
+        self.robot = robot
+        self.settings = settings
+        self.factory = factory if factory is not None else _default_factory(exec_config)
+        self.controller: Controller | None = None
+        self.tube: Any = None
+        self.tube_id = ""
+        self.nq, self.nv = int(robot.model.nq), int(robot.model.nv)
+        lim = robot.limits
+        self._q_min = np.asarray(lim.q_min, dtype=float)
+        self._q_max = np.asarray(lim.q_max, dtype=float)
+        self._a_max = np.asarray(lim.a_max, dtype=float)
+        self._v_max = np.asarray(lim.v_max, dtype=float)
+        self.last_command: Command | None = None
+        self.last_status: Status | None = None
+        self.last_state_arrival: float | None = None
+        self.last_state: RobotState | None = None
+        self.problem: str | None = None
+        self.stale = False
+        self.tube_rejected: str | None = None
+        self.counts = {"states": 0, "states_rejected": 0, "tubes": 0, "tubes_rejected": 0}
+        self._command_times: collections.deque[float] = collections.deque(maxlen=512)
+
+    # ------------------------------------------------------------------ inputs
+
+    def offer_tube(self, payload: bytes, source: str = "tube") -> bool:
+        """Validate a tube payload and make it current; on failure keep the current one.
+
+        Returns:
+            True when the tube was accepted.
+        """
+        from learner.tube import tube_from_json
+
+        try:
+            bus.check_payload_size("tube", len(payload))
+            tube = tube_from_json(payload, source)
+            if self.controller is None:
+                self.controller = self.factory(self.robot, tube)
+            else:
+                self.controller.set_tube(tube)
+        except (LearnerError, ExecutorError) as exc:
+            self.counts["tubes_rejected"] += 1
+            self.tube_rejected = str(exc)
+            self.problem = f"tube rejected, keeping {self.tube_id or 'no tube'}: {exc}"
+            log.error(self.problem)
+            return False
+        self.tube = tube
+        self.tube_id = tube.id()
+        self.counts["tubes"] += 1
+        if self.problem is not None and self.problem.startswith("tube rejected"):
+            self.problem = None  # solved; the reason stays in extra.tube_rejected
+        log.info("tube %s accepted: %d steps, %.1f s", self.tube_id, tube.n_steps, tube.duration)
+        return True
+
+    def offer_state(self, payload: bytes, arrival: float) -> RobotState | None:
+        """Decode a state payload; returns it, or None (counted and reported) when malformed."""
+        try:
+            bus.check_payload_size("state", len(payload))
+            state = codec.decode_state(payload, nq=self.nq, nv=self.nv)
+        except (codec.CodecError, bus.PayloadTooLarge) as exc:
+            self.counts["states_rejected"] += 1
+            self.problem = f"state rejected: {exc}"
+            log.warning(self.problem)
+            return None
+        self.counts["states"] += 1
+        self.last_state, self.last_state_arrival = state, arrival
+        return state
+
+    # ------------------------------------------------------------------ outputs
+
+    def rate_hz(self, now: float) -> float:
+        """Commands per second over the last second."""
+        while self._command_times and now - self._command_times[0] > 1.0:
+            self._command_times.popleft()
+        return float(len(self._command_times))
+
+    def _extra(self, now: float, arrival: float | None) -> dict[str, Any]:
+        extra: dict[str, Any] = dict(self.counts)
+        extra["rate_hz"] = self.rate_hz(now)
+        if arrival is not None:
+            extra["state_age_ms"] = 1e3 * (now - arrival)
+        if self.tube_rejected is not None:
+            extra["tube_rejected"] = self.tube_rejected
+        return extra
+
+    def _with_problem(self, status: Status) -> Status:
+        if status.last_error is None and self.problem is not None:
+            return dataclasses.replace(status, last_error=self.problem)
+        return status
+
+    def control(self, state: RobotState, arrival: float) -> tuple[bytes, bytes]:
+        """One tick from a fresh state: (command payload, status payload).
+
+        Raises:
+            ExecutorError: the controller raised (the caller reports it and brakes).
+        """
+        if self.controller is None:
+            raise DaemonStateError("control() called without a tube")
+        start = time.monotonic()
+        command, status = self.controller.step(state)
+        command_bytes = codec.encode_command(command)
+        now = time.monotonic()
+        self.last_command, self.last_status = command, status
+        self._command_times.append(now)
+        extra = self._extra(start, arrival)
+        extra["daemon_ms"] = 1e3 * (now - arrival)
+        return command_bytes, codec.encode_status(self._with_problem(status), extra)
+
+    def brake(self, stamp: float, reason: str) -> tuple[bytes | None, bytes]:
+        """A braking command (None before any command) and a ``decelerating`` status.
+
+        Each joint's velocity target moves towards zero by at most ``a_max * dt``; the position
+        target is the last one advanced by the mean velocity over ``dt``, clipped to the
+        position limits.
+        """
+        dt = self.settings.dt
+        self.problem = reason
+        command_bytes = None
+        gripper = False
+        if self.last_command is not None:
+            v0 = np.asarray(self.last_command.v_target, dtype=float)
+            v1 = np.sign(v0) * np.maximum(np.abs(v0) - self._a_max * dt, 0.0)
+            q1 = np.asarray(self.last_command.q_target, dtype=float) + 0.5 * (v0 + v1) * dt
+            q1 = np.clip(q1, self._q_min, self._q_max)
+            v1 = np.where((q1 <= self._q_min) | (q1 >= self._q_max), 0.0, v1)
+            gripper = bool(self.last_command.gripper_closed)
+            command = Command(stamp=stamp, q_target=q1, v_target=v1, gripper_closed=gripper)
+            self.last_command = command
+            command_bytes = codec.encode_command(command)
+            self._command_times.append(time.monotonic())
+        status = self._status("decelerating", stamp, gripper)
+        now = time.monotonic()
+        return command_bytes, codec.encode_status(status, self._extra(now, self.last_state_arrival))
+
+    def _status(self, mode: Any, stamp: float, gripper: bool) -> Status:
+        last = self.last_status
+        return Status(
+            stamp=stamp,
+            mode=mode,
+            tube_id=self.tube_id,
+            progress=0.0 if last is None else last.progress,
+            step=0.0 if last is None else last.step,
+            mahalanobis=math.nan if last is None else last.mahalanobis,
+            inside=False if last is None else last.inside,
+            slack=0.0 if last is None else last.slack,
+            solve_time_ms=0.0,
+            iterations=0,
+            last_error=self.problem,
+            gripper_closed=gripper,
+        )
+
+    def idle_status(self, stamp: float) -> bytes:
+        """The status while there is no tube or no state yet."""
+        if self.controller is None:
+            why = self.problem or "waiting for a tube"
+        else:
+            why = self.problem or "waiting for the robot's state"
+        status = dataclasses.replace(self._status("idle", stamp, False), last_error=why)
+        return codec.encode_status(status, self._extra(time.monotonic(), self.last_state_arrival))
+
+
+class DaemonStateError(ExecutorError):
+    """The daemon was driven out of order (a programming error of its caller)."""
+
+
+def run_daemon(
+    options: bus.BusOptions,
+    settings: DaemonSettings,
+    exec_config: Any = None,
+    stop: bus.StopFlag | None = None,
+    factory: ControllerFactory | None = None,
+    robot: Any = None,
+) -> int:
+    """Run the executor daemon on the bus until stopped.
+
+    Args:
+        options: how to join the bus.
+        settings: daemon settings.
+        exec_config: the :class:`executor.config.ExecutorConfig` (default: its defaults with
+            ``dt = settings.dt``).
+        stop: the stop flag (SIGTERM/SIGINT installed when None).
+        factory: controller factory (default: the MPC executor); benchmarks pass a
+            controller without the solve to measure the bus alone.
+        robot: the robot model (default: :func:`robot_models.load` of ``settings.robot``).
+
+    Returns:
+        Exit status 0.
+    """
+    import robot_models
+
+    flag = stop if stop is not None else bus.StopFlag().install()
+    if exec_config is None and factory is None:
+        from executor.config import ExecutorConfig
+
+        exec_config = ExecutorConfig(dt=settings.dt)
+    model = robot if robot is not None else robot_models.load(settings.robot)
+    core = DaemonCore(model, settings, factory, exec_config)
+    keys = bus.Keys(settings.robot)
+    wake = threading.Event()
+    state_slot = Slot(wake)
+    tube_slot = Slot(wake)
+    with bus.open_session(options) as session:
+        subs = [
+            session.declare_subscriber(keys.state, state_slot.on_sample),
+            session.declare_subscriber(keys.tube, tube_slot.on_sample),
+        ]
+        command_pub = session.declare_publisher(
+            keys.command,
+            encoding=zenoh.Encoding(codec.COMMAND_ENCODING),
+            congestion_control=zenoh.CongestionControl.DROP,
+            priority=zenoh.Priority.REAL_TIME,
+            express=True,
+        )
+        status_pub = session.declare_publisher(
+            keys.status, encoding=zenoh.Encoding(codec.STATUS_ENCODING)
+        )
+        token = session.liveliness().declare_token(keys.alive("executor"))
+        try:
+            _query_tube(session, keys, core, settings.tube_query_timeout, tube_slot)
+            _loop(core, settings, flag, wake, state_slot, tube_slot, command_pub, status_pub)
+        finally:
+            token.undeclare()
+            for sub in subs:
+                sub.undeclare()
+    log.info("executor stopped")
+    return 0
+
+
+def _query_tube(
+    session: zenoh.Session, keys: bus.Keys, core: DaemonCore, timeout: float, slot: Slot
+) -> None:
+    """Ask the learner for the current tube once (unless one arrived already)."""
+    for reply in session.get(keys.tube, timeout=timeout):
+        sample = reply.ok
+        if sample is not None and slot.received == 0:
+            core.offer_tube(sample.payload.to_bytes(), f"query {keys.tube}")
+            return
+
+
+def _loop(
+    core: DaemonCore,
+    settings: DaemonSettings,
+    flag: bus.StopFlag,
+    wake: threading.Event,
+    state_slot: Slot,
+    tube_slot: Slot,
+    command_pub: zenoh.Publisher,
+    status_pub: zenoh.Publisher,
+) -> None:
+    next_idle = time.monotonic()
+    next_brake = time.monotonic()
+    while not flag.is_set():
+        wake.clear()
+        tube = tube_slot.take()
+        if tube is not None:
+            core.offer_tube(tube[0], "pft tube")
+        fresh = state_slot.take()
+        state = core.offer_state(*fresh) if fresh is not None else None
+        now = time.monotonic()
+        if fresh is not None and state is not None and core.controller is not None:
+            if core.stale:
+                log.info("states are back; resuming from the measured state")
+                core.stale = False
+                core.problem = None
+            try:
+                command, status = core.control(state, fresh[1])
+            except ExecutorError as exc:
+                core.problem = f"controller failed: {type(exc).__name__}: {exc}"
+                log.error(core.problem)
+                brake_cmd, status = core.brake(state.stamp, core.problem)
+                if brake_cmd is not None:
+                    command_pub.put(brake_cmd)
+            else:
+                command_pub.put(command)
+            status_pub.put(status)
+            next_brake = now + settings.dt
+        elif core.last_state_arrival is not None and core.controller is not None:
+            age = now - core.last_state_arrival
+            if age > settings.max_state_age and now >= next_brake:
+                stamp = core.last_state.stamp if core.last_state is not None else 0.0
+                reason = (
+                    f"state stale: newest is {1e3 * age:.0f} ms old "
+                    f"(limit {1e3 * settings.max_state_age:.0f} ms); decelerating"
+                )
+                if not core.stale:
+                    log.warning(reason)
+                    core.stale = True
+                brake_cmd, status = core.brake(stamp, reason)
+                if brake_cmd is not None:
+                    command_pub.put(brake_cmd)
+                status_pub.put(status)
+                next_brake = now + settings.dt
+        if (core.controller is None or core.last_state_arrival is None) and now >= next_idle:
+            stamp = core.last_state.stamp if core.last_state is not None else 0.0
+            status_pub.put(core.idle_status(stamp))
+            next_idle = now + settings.idle_status_period
+        wake.wait(POLL_PERIOD)
