@@ -1,0 +1,343 @@
+"""Split a demonstration set that one tube does not fit into several patterns.
+
+One label may hold demonstrations of several different patterns (LASA's ``Multi_Models_1``
+mixes strokes that start on the right, on the left and at the top). One tube averaged over
+them describes none. This module decides whether a set is one pattern and, if not, splits it
+into groups, each of which gets its own tube; the recogniser scores a label by its best
+sub-tube (:mod:`learner.recognition`).
+
+**Pattern distance** (:func:`pattern_distances`). For every ordered pair (a, b), ``b`` is
+normalised onto ``a``'s relevant initial environment with ``a``'s first sample as its pinned
+start (exactly what making a tube for ``a``'s scene does to ``b``), both paths are resampled to
+:data:`DISTANCE_POINTS` = 100 samples by index (this keeps the cost of D^2 alignments low and
+does not change a length-normalised DTW cost much), and the DTW cost is divided by the path
+length and by the scene scale ``L``: the mean distance between matched points as a fraction
+of the scene. The matrix is symmetrised by averaging (a, b) and (b, a). Distances between
+demonstrations of one pattern measure its natural variability; distances between patterns
+are larger, but *absolute* values do not separate them (on LASA a single, sloppy shape,
+``Leaf_1``, has pairs at 0.37 while the patterns of ``Multi_Models_1`` are 0.12 apart).
+
+**Split criterion** (:func:`split_patterns`). Single-linkage hierarchical clustering of the
+distances gives merge heights ``h_1 <= ... <= h_(D-1)``. Cutting between ``h_k`` and
+``h_(k+1)`` leaves groups in which every demonstration is chained to the others by links of
+at most ``h_k``, while any two demonstrations of different groups are at least ``h_(k+1)``
+apart. The set is split at the cut with the largest ``gap = h_(k+1) / h_k`` if that is at least
+``gap_ratio`` (default :data:`DEFAULT_GAP_RATIO` = 2): the patterns are at least twice as far
+apart as the farthest link inside any of them. A cut is admissible only if it leaves at least
+two groups of two or more demonstrations and at most one demonstration alone: a lone
+outlier is not a pattern, but a pattern of which only one demonstration is at hand (leave-one-
+out) is accepted next to real groups. Measured on LASA (``benchmarks/bench_learner.py``
+prints them): ``Multi_Models_1`` has gap 2.3 (groups {1, 2, 3}, {4, 5}, {6, 7}) and 2.3 to
+3.4 in its leave-one-out folds; the eleven single-pattern shapes have at most 1.8 in any fold;
+the simulated Table I and encircle sets (30 demonstrations) at most 1.3.
+
+**Small groups** (:func:`make_multi_pft`). A group with fewer than ``d + 2`` demonstrations
+cannot estimate its own per-step covariance, so it is shrunk towards the label's *pooled*
+covariance: ``Sigma_pool`` is the average over steps and over the groups of two or more
+demonstrations, weighted by ``n_g - 1``; a group of ``n_g`` demonstrations uses
+``((n_g - 1) Sigma_g + nu Sigma_pool) / (n_g - 1 + nu)`` with ``nu = d + 2 - n_g``
+pseudo-observations (a single demonstration gets ``Sigma_pool``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.cluster.hierarchy import fcluster, linkage
+from scipy.spatial.distance import squareform
+
+from learner.demonstration import Demonstration, Environment
+from learner.dtw import dtw
+from learner.errors import LearnerError, TubeConstructionError
+from learner.keytimes import key_time_table
+from learner.motion_vars import MotionVariable, scene_scale
+from learner.normalize import normalize_demo
+from learner.pft import DEFAULT_FLOOR_RATIO, PftBuild, build_pft
+from learner.similar import (
+    extract_relevant_states,
+    initial_condition_distances,
+    key_targets,
+)
+from learner.tube import Tube, regularize_covariances
+
+__all__ = [
+    "DEFAULT_GAP_RATIO",
+    "DISTANCE_POINTS",
+    "PatternSplit",
+    "make_multi_pft",
+    "nearest_group",
+    "pattern_distances",
+    "split_patterns",
+]
+
+FloatArray = NDArray[np.float64]
+
+DEFAULT_GAP_RATIO = 2.0
+"""Smallest ratio of consecutive single-linkage merge heights that splits a set."""
+
+DISTANCE_POINTS = 100
+"""Samples each path is resampled to for the pattern distance."""
+
+
+@dataclass(frozen=True)
+class PatternSplit:
+    """How a demonstration set splits into patterns.
+
+    Attributes:
+        groups: indices into the demonstration list, one list per pattern, each sorted, the
+            groups ordered by their first index; a single group when the set is one pattern.
+        distances: symmetric pattern distances, shape (D, D), dimensionless (fraction of L).
+        heights: single-linkage merge heights of the whole set, shape (D - 1,).
+        ratio: the largest gap ``h_(k+1) / h_k`` over admissible cuts (0 when none).
+        gap_ratio: the threshold used.
+    """
+
+    groups: list[list[int]]
+    distances: FloatArray
+    heights: FloatArray
+    ratio: float
+    gap_ratio: float
+
+    @property
+    def n_groups(self) -> int:
+        """Number of patterns."""
+        return len(self.groups)
+
+
+def _resample(path: FloatArray, n: int) -> FloatArray:
+    p = path.shape[0]
+    if p == 1:
+        return np.repeat(path, n, axis=0)
+    u = np.linspace(0.0, p - 1.0, n)
+    lo = np.minimum(np.floor(u).astype(np.intp), p - 2)
+    f = (u - lo)[:, None]
+    return np.asarray((1.0 - f) * path[lo] + f * path[lo + 1], dtype=np.float64)
+
+
+def pattern_distances(
+    demos: Sequence[Demonstration],
+    variables: Sequence[MotionVariable],
+    *,
+    scale: float | None = None,
+    points: int = DISTANCE_POINTS,
+) -> FloatArray:
+    """Pairwise pattern distances of a demonstration set (module docstring).
+
+    Args:
+        demos: D demonstrations of one label (same number of key times).
+        variables: their motion variables.
+        scale: the scene scale L [data units]; default :func:`scene_scale` of ``demos``.
+        points: samples per path for the comparison (>= 2).
+
+    Returns:
+        Symmetric distances, shape (D, D), zero diagonal, dimensionless.
+
+    Raises:
+        TubeConstructionError: a demonstration lacks an object the variables need.
+        KeyTimeMismatch: the demonstrations have different numbers of key times.
+    """
+    n = len(demos)
+    out = np.zeros((n, n))
+    if n < 2:
+        return out
+    big_l = scene_scale(demos) if scale is None else float(scale)
+    table = key_time_table(demos)
+    k_count = table.shape[1]
+    own = [_resample(d.effector, points) for d in demos]
+    for a in range(n):
+        env = demos[a].initial_environment()
+        rel = extract_relevant_states(env, variables)
+        pos, _ = key_targets(k_count, variables, rel, demos[a].effector[0], None)
+        for b in range(n):
+            if a == b:
+                continue
+            nb = normalize_demo(
+                demos[b],
+                pos,
+                degenerate_tol=0.02 * big_l,
+                keys=[int(x) for x in table[b]],
+            )
+            w = dtw(own[a], _resample(nb.effector, points))
+            out[a, b] = w.cost / len(w) / big_l
+    return np.asarray(0.5 * (out + out.T), dtype=np.float64)
+
+
+def _best_cut(dist: FloatArray) -> tuple[float, list[list[int]], FloatArray]:
+    """The admissible single-linkage cut with the largest gap ratio (module docstring).
+
+    Returns:
+        The ratio (0 when no cut is admissible), the groups of that cut (one group when none),
+        and the merge heights, shape (D - 1,).
+    """
+    n = dist.shape[0]
+    z = linkage(squareform(dist, checks=False), method="single")
+    heights = np.asarray(z[:, 2], dtype=np.float64)
+    best: tuple[float, list[list[int]]] = (0.0, [list(range(n))])
+    for k in range(1, n - 1):  # k merges below the cut, n - k groups
+        below, above = float(heights[k - 1]), float(heights[k])
+        if above <= below:
+            continue
+        labels = fcluster(z, t=n - k, criterion="maxclust")
+        groups = [np.flatnonzero(labels == c).tolist() for c in np.unique(labels)]
+        sizes = [len(g) for g in groups]
+        if sum(1 for m in sizes if m >= 2) < 2 or sum(1 for m in sizes if m == 1) > 1:
+            continue
+        ratio = above / below if below > 0 else float("inf")
+        if ratio > best[0]:
+            best = (ratio, [[int(i) for i in g] for g in groups])
+    return best[0], best[1], heights
+
+
+def split_patterns(
+    demos: Sequence[Demonstration],
+    variables: Sequence[MotionVariable],
+    *,
+    gap_ratio: float = DEFAULT_GAP_RATIO,
+    scale: float | None = None,
+    distances: ArrayLike | None = None,
+) -> PatternSplit:
+    """Decide whether a set is one pattern, and split it if not (module docstring).
+
+    Args:
+        demos: D demonstrations of one label.
+        variables: their motion variables.
+        gap_ratio: threshold on the merge-height jump (> 1).
+        scale: the scene scale L [data units]; default from ``demos``.
+        distances: precomputed :func:`pattern_distances`, shape (D, D), or None.
+
+    Returns:
+        The groups and the evidence.
+
+    Raises:
+        TubeConstructionError: ``gap_ratio <= 1``, or distances of the wrong shape.
+    """
+    if not (np.isfinite(gap_ratio) and gap_ratio > 1.0):
+        raise TubeConstructionError(f"gap_ratio must be a number > 1, got {gap_ratio!r}")
+    n = len(demos)
+    dist = (
+        pattern_distances(demos, variables, scale=scale)
+        if distances is None
+        else np.asarray(distances, dtype=np.float64)
+    )
+    if dist.shape != (n, n):
+        raise TubeConstructionError(f"distances have shape {dist.shape}, expected ({n}, {n})")
+    if n < 4:  # two groups of two is the smallest split
+        heights = np.zeros(max(n - 1, 0))
+        if n >= 2:
+            heights = linkage(squareform(dist, checks=False), method="single")[:, 2]
+        return PatternSplit([list(range(n))], dist, heights, 0.0, float(gap_ratio))
+    ratio, groups, heights = _best_cut(dist)
+    if ratio < gap_ratio:
+        groups = [list(range(n))]
+    groups = sorted((sorted(g) for g in groups), key=lambda g: g[0])
+    return PatternSplit(groups, dist, heights, ratio, float(gap_ratio))
+
+
+def nearest_group(
+    groups: Sequence[Sequence[Demonstration]],
+    env_new: Environment,
+    variables: Sequence[MotionVariable],
+    *,
+    start: ArrayLike | None = None,
+) -> int:
+    """Index of the group holding the demonstration most similar to the new scene.
+
+    Uses :func:`learner.similar.initial_condition_distances` (with the pinned ``start``, which
+    is what tells the patterns of a shape apart when there are no objects).
+
+    Raises:
+        TubeConstructionError: no groups, or a missing object.
+    """
+    if not groups:
+        raise TubeConstructionError("no groups to choose from")
+    best = [
+        float(np.min(initial_condition_distances(list(g), env_new, variables, start=start)))
+        for g in groups
+    ]
+    return int(np.argmin(best))
+
+
+def make_multi_pft(
+    groups: Sequence[Sequence[Demonstration]],
+    env_new: Environment,
+    variables: Sequence[MotionVariable | Mapping[str, Any]],
+    *,
+    start: ArrayLike | None = None,
+    n_similar: int | None = None,
+    scale: float | None = None,
+    floor_ratio: float = DEFAULT_FLOOR_RATIO,
+    length: int | None = None,
+) -> list[Tube | LearnerError]:
+    """One tube per pattern group, small groups shrunk towards the pooled covariance.
+
+    Args:
+        groups: demonstration groups of one label (from :func:`split_patterns`).
+        env_new: the new environment.
+        variables: the label's motion variables.
+        start: pinned tube start, shape (d,), or None.
+        n_similar: similarly initialised demonstrations per group (default as make_pft).
+        scale: the label's scene scale L [data units]; default from all the groups.
+        floor_ratio: smallest tube standard deviation as a fraction of L.
+        length: number of tube steps N; default each group's median demonstration length.
+
+    Returns:
+        Per group, its tube, or the :class:`~learner.errors.LearnerError` that prevented it
+        (so that one unusable group does not hide the others).
+    """
+    everyone = [d for g in groups for d in g]
+    if not everyone:
+        raise TubeConstructionError("no demonstrations in any group")
+    big_l = scene_scale(everyone) if scale is None else float(scale)
+    builds: list[PftBuild | LearnerError] = []
+    for g in groups:
+        try:
+            k = None if n_similar is None else min(n_similar, len(g))
+            builds.append(
+                build_pft(
+                    list(g),
+                    env_new,
+                    variables,
+                    k,
+                    start=start,
+                    length=length,
+                    scale=big_l,
+                    floor_ratio=floor_ratio,
+                    min_demos=1,
+                )
+            )
+        except LearnerError as exc:
+            builds.append(exc)
+    dim = everyone[0].dim
+    weights, pooled = 0.0, np.zeros((dim, dim))
+    for b in builds:
+        if isinstance(b, PftBuild) and b.aligned.shape[0] >= 2:
+            dev = b.aligned - b.aligned.mean(axis=0)
+            per = np.einsum("knd,kne->de", dev, dev) / dev.shape[1]  # sum over demos, mean steps
+            pooled += per
+            weights += b.aligned.shape[0] - 1
+    out: list[Tube | LearnerError] = []
+    floor = float((floor_ratio * big_l) ** 2)
+    for b in builds:
+        if not isinstance(b, PftBuild):
+            out.append(b)
+            continue
+        n_g = b.aligned.shape[0]
+        if n_g >= dim + 2 or weights == 0.0:
+            out.append(b.tube)
+            continue
+        sigma_pool = pooled / weights
+        nu = float(dim + 2 - n_g)
+        if n_g >= 2:
+            dev = b.aligned - b.aligned.mean(axis=0)
+            own = np.einsum("knd,kne->nde", dev, dev) / (n_g - 1)
+        else:
+            own = np.zeros((b.tube.n_steps, dim, dim))
+        cov = ((n_g - 1) * own + nu * sigma_pool[None]) / (n_g - 1 + nu)
+        cov = regularize_covariances(cov, floor)
+        out.append(dataclasses.replace(b.tube, covariance=cov))
+    return out

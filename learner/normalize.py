@@ -1,0 +1,680 @@
+"""NORMALIZESCALEROTATE of Algorithm 3 (line 3): fit each demonstration to the new scene.
+
+A demonstration is cut at its key times (first sample, contact changes, last sample) into
+segments. Every segment is mapped by its own similarity transform (uniform scale, rotation,
+translation) that takes the segment's first and last effector positions exactly onto their
+*targets*, the positions the relevant motion variables prescribe in the new environment::
+
+    y = q0 + s R (x - p0),   s = |q1 - q0| / |p1 - p0|,
+    R (p1 - p0) / |p1 - p0| = (q1 - q0) / |q1 - q0|
+
+where ``p0, p1`` are the segment's source end points and ``q0, q1`` their targets. Both
+neighbours of a key map its sample onto the same target, so the normalised path is continuous.
+
+Choices (the paper does not specify them):
+
+* **Rotation.** 2D: the rotation by the angle from ``p1 - p0`` to ``q1 - q0``. 3D: the
+  *minimal* rotation taking one direction onto the other (Rodrigues, about ``u x v``); when
+  the two directions are parallel it is the identity, so a vertical stays vertical. For exactly
+  opposite directions it is the half turn about the axis perpendicular to the segment that is
+  closest to the vertical (the vertical itself for a horizontal segment, so up stays up;
+  ``e_x`` for a vertical segment).
+* **Degenerate segments.** When the source or the target displacement is shorter than
+  ``degenerate_tol`` (a grasp and release at one spot, a dwell), no similarity can map it
+  without blowing up noise, so the segment is *translated*, with the translation blended
+  linearly in sample index from ``q0 - p0`` at its start to ``q1 - p1`` at its end; this still
+  meets both targets exactly and is a pure translation when ``q1 - q0 == p1 - p0``.
+* **Keys without a target** (``None``) keep the demonstration's own displacement from the
+  nearest *constrained* key: the previous one if there is one, else the next one, so the
+  segment between them is only translated. With no constrained key at all the demonstration
+  is returned unchanged. A :class:`RelativeTarget` (a ``relmot`` variable) is the target of an
+  earlier key plus a fixed offset; if that earlier key is itself free, it is resolved first.
+* **Other points.** Objects are mapped with the same segment transforms as the effector (so a
+  carried object stays in the hand); a static object therefore jumps at keys, which does not
+  matter since only the effector enters the tube.
+* **Orientation.** Yaw angles and quaternions of every point are rotated with their segment.
+  When orientation targets are given (``orientation_targets``), the effector's orientation is
+  additionally corrected: at each end of a segment the world-frame correction that takes the
+  rotated orientation onto its target is computed, and the correction is interpolated
+  linearly in angle (yaw) or rotation vector (quaternion) along the segment. Free keys keep
+  the demonstration's own orientation relative to the nearest constrained key (body frame).
+
+Orientation conventions: yaw in radians, wrapped to (-pi, pi]; quaternions (w, x, y, z),
+unit, Hamilton product; a relative rotation is represented by its rotation vector
+(axis * angle [rad], shape (3,)).
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from learner.demonstration import EFFECTOR, Demonstration
+from learner.errors import LearnerError
+from learner.keytimes import key_times
+
+__all__ = [
+    "NormalizationError",
+    "RelativeTarget",
+    "SimilarityTransform",
+    "normalize_demo",
+    "quat_conjugate",
+    "quat_exp",
+    "quat_from_matrix",
+    "quat_log",
+    "quat_mean",
+    "quat_multiply",
+    "resolve_key_targets",
+    "rotation_between",
+    "segment_transform",
+    "wrap_angle",
+]
+
+FloatArray = NDArray[np.float64]
+
+
+class NormalizationError(LearnerError):
+    """A demonstration cannot be normalised onto the requested targets.
+
+    Attributes:
+        demo: name of the demonstration ("" when not known).
+    """
+
+    def __init__(self, message: str, demo: str = "") -> None:
+        self.demo = demo
+        super().__init__(f"demonstration {demo!r}: {message}" if demo else message)
+
+
+# --------------------------------------------------------------------------- angles, rotations
+
+
+def wrap_angle(a: ArrayLike) -> FloatArray:
+    """Wrap angles [rad] to (-pi, pi].
+
+    Args:
+        a: angles, any shape.
+
+    Returns:
+        The wrapped angles, same shape.
+    """
+    x = np.asarray(a, dtype=np.float64)
+    out = np.pi - np.mod(np.pi - x, 2.0 * np.pi)
+    return np.asarray(out, dtype=np.float64)
+
+
+def quat_multiply(p: ArrayLike, q: ArrayLike) -> FloatArray:
+    """Hamilton product ``p q`` of quaternions (w, x, y, z), broadcast over leading axes.
+
+    Args:
+        p: shape (..., 4).
+        q: shape (..., 4).
+
+    Returns:
+        The product, shape (..., 4).
+    """
+    a = np.asarray(p, dtype=np.float64)
+    b = np.asarray(q, dtype=np.float64)
+    w1, x1, y1, z1 = np.moveaxis(a, -1, 0)
+    w2, x2, y2, z2 = np.moveaxis(b, -1, 0)
+    return np.stack(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ],
+        axis=-1,
+    )
+
+
+def quat_conjugate(q: ArrayLike) -> FloatArray:
+    """Conjugate (the inverse of a unit quaternion), shape (..., 4)."""
+    out = np.array(q, dtype=np.float64, copy=True)
+    out[..., 1:] *= -1.0
+    return out
+
+
+def quat_log(q: ArrayLike) -> FloatArray:
+    """Rotation vector (axis * angle [rad], angle in [0, pi]) of unit quaternions.
+
+    Args:
+        q: unit quaternions (w, x, y, z), shape (..., 4); q and -q give the same result.
+
+    Returns:
+        Rotation vectors, shape (..., 3).
+    """
+    a = np.asarray(q, dtype=np.float64)
+    a = np.where(a[..., :1] < 0.0, -a, a)  # the short way round
+    v = a[..., 1:]
+    s = np.linalg.norm(v, axis=-1)
+    angle = 2.0 * np.arctan2(s, a[..., 0])
+    # angle / s -> 2 / w as s -> 0 (w -> 1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        k = np.where(s > 1e-12, angle / np.where(s > 1e-12, s, 1.0), 2.0)
+    return np.asarray(v * k[..., None], dtype=np.float64)
+
+
+def quat_exp(v: ArrayLike) -> FloatArray:
+    """Unit quaternion (w, x, y, z) of rotation vectors (axis * angle [rad]).
+
+    Args:
+        v: rotation vectors, shape (..., 3).
+
+    Returns:
+        Unit quaternions with w >= 0 for angles <= pi, shape (..., 4).
+    """
+    r = np.asarray(v, dtype=np.float64)
+    angle = np.linalg.norm(r, axis=-1)
+    half = 0.5 * angle
+    with np.errstate(invalid="ignore", divide="ignore"):
+        k = np.where(angle > 1e-12, np.sin(half) / np.where(angle > 1e-12, angle, 1.0), 0.5)
+    return np.concatenate([np.cos(half)[..., None], r * k[..., None]], axis=-1)
+
+
+def quat_from_matrix(r: ArrayLike) -> FloatArray:
+    """Unit quaternion (w, x, y, z), w >= 0, of a 3x3 rotation matrix.
+
+    Args:
+        r: rotation matrix, shape (3, 3).
+
+    Returns:
+        Shape (4,).
+    """
+    m = np.asarray(r, dtype=np.float64)
+    # Shepperd's method: pick the largest of the four diagonal combinations for stability.
+    tr = float(np.trace(m))
+    cand = np.array([tr, m[0, 0], m[1, 1], m[2, 2]])
+    k = int(np.argmax(cand))
+    if k == 0:
+        s = 2.0 * np.sqrt(1.0 + tr)
+        q = np.array([0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s,
+                      (m[1, 0] - m[0, 1]) / s])  # fmt: skip
+    elif k == 1:
+        s = 2.0 * np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
+        q = np.array([(m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s,
+                      (m[0, 2] + m[2, 0]) / s])  # fmt: skip
+    elif k == 2:
+        s = 2.0 * np.sqrt(1.0 - m[0, 0] + m[1, 1] - m[2, 2])
+        q = np.array([(m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s,
+                      (m[1, 2] + m[2, 1]) / s])  # fmt: skip
+    else:
+        s = 2.0 * np.sqrt(1.0 - m[0, 0] - m[1, 1] + m[2, 2])
+        q = np.array([(m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s,
+                      (m[1, 2] + m[2, 1]) / s, 0.25 * s])  # fmt: skip
+    q /= np.linalg.norm(q)
+    return q if q[0] >= 0.0 else -q
+
+
+def quat_mean(q: ArrayLike) -> FloatArray:
+    """Average rotation of unit quaternions (Markley et al. 2007, chordal L2 mean).
+
+    The eigenvector of the largest eigenvalue of ``sum q q^T``; insensitive to the sign of
+    each quaternion.
+
+    Args:
+        q: unit quaternions (w, x, y, z), shape (n, 4), n >= 1.
+
+    Returns:
+        The mean, unit, w >= 0, shape (4,).
+    """
+    a = np.asarray(q, dtype=np.float64).reshape(-1, 4)
+    _, vecs = np.linalg.eigh(a.T @ a)
+    m = vecs[:, -1]
+    m = m / np.linalg.norm(m)
+    return np.asarray(m if m[0] >= 0.0 else -m, dtype=np.float64)
+
+
+def rotation_between(u: ArrayLike, v: ArrayLike) -> FloatArray:
+    """The rotation taking direction ``u`` onto direction ``v`` (2D, or minimal in 3D).
+
+    Args:
+        u: source direction, shape (2,) or (3,), non-zero.
+        v: target direction, same shape, non-zero.
+
+    Returns:
+        Rotation matrix R, shape (d, d), with ``R u / |u| = v / |v|``. In 3D it turns about
+        ``u x v`` (identity when parallel; when opposite, a half turn about the axis
+        perpendicular to ``u`` closest to the vertical).
+
+    Raises:
+        NormalizationError: wrong shapes or a zero direction.
+    """
+    a = np.asarray(u, dtype=np.float64)
+    b = np.asarray(v, dtype=np.float64)
+    if a.shape != b.shape or a.shape not in ((2,), (3,)):
+        raise NormalizationError(
+            f"rotation_between needs two directions of shape (2,) or (3,), got {a.shape} "
+            f"and {b.shape}"
+        )
+    na, nb = float(np.linalg.norm(a)), float(np.linalg.norm(b))
+    if na == 0.0 or nb == 0.0:
+        raise NormalizationError("rotation_between needs non-zero directions")
+    a, b = a / na, b / nb
+    if a.shape == (2,):
+        th = float(np.arctan2(a[0] * b[1] - a[1] * b[0], a @ b))
+        c, s = np.cos(th), np.sin(th)
+        return np.array([[c, -s], [s, c]])
+    axis = np.cross(a, b)
+    s = float(np.linalg.norm(axis))
+    c = float(a @ b)
+    if s < 1e-12:
+        if c > 0.0:
+            return np.eye(3)
+        # half turn about the axis perpendicular to u that is closest to the vertical
+        axis = np.array([0.0, 0.0, 1.0]) - a[2] * a
+        if np.linalg.norm(axis) < 1e-9:
+            axis = np.array([1.0, 0.0, 0.0])
+        axis /= np.linalg.norm(axis)
+        return np.asarray(2.0 * np.outer(axis, axis) - np.eye(3), dtype=np.float64)
+    k = axis / s
+    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.asarray(np.eye(3) + s * kx + (1.0 - c) * (kx @ kx), dtype=np.float64)
+
+
+# --------------------------------------------------------------------------- segment transforms
+
+
+@dataclass(frozen=True)
+class SimilarityTransform:
+    """``y = target_origin + scale * rotation @ (x - source_origin)``.
+
+    Attributes:
+        scale: uniform scale factor s > 0 (dimensionless).
+        rotation: rotation matrix R, shape (d, d).
+        source_origin: p0, shape (d,).
+        target_origin: q0, shape (d,).
+    """
+
+    scale: float
+    rotation: FloatArray
+    source_origin: FloatArray
+    target_origin: FloatArray
+
+    def apply(self, x: ArrayLike) -> FloatArray:
+        """Map points, shape (n, d) or (d,), to the same shape."""
+        p = np.asarray(x, dtype=np.float64)
+        y = (p - self.source_origin) @ (self.scale * self.rotation).T + self.target_origin
+        return np.asarray(y, dtype=np.float64)
+
+
+def segment_transform(
+    p0: ArrayLike, p1: ArrayLike, q0: ArrayLike, q1: ArrayLike, degenerate_tol: float
+) -> SimilarityTransform | None:
+    """The similarity taking segment end points ``p0, p1`` onto ``q0, q1``.
+
+    Args:
+        p0: source start, shape (d,).
+        p1: source end, shape (d,).
+        q0: target start, shape (d,).
+        q1: target end, shape (d,).
+        degenerate_tol: minimal length of the source and target displacements [data units].
+
+    Returns:
+        The transform, or None when either displacement is shorter than ``degenerate_tol``
+        (the caller then translates; see the module docstring).
+    """
+    a0, a1 = np.asarray(p0, dtype=np.float64), np.asarray(p1, dtype=np.float64)
+    b0, b1 = np.asarray(q0, dtype=np.float64), np.asarray(q1, dtype=np.float64)
+    du, dv = a1 - a0, b1 - b0
+    nu, nv = float(np.linalg.norm(du)), float(np.linalg.norm(dv))
+    if nu < degenerate_tol or nv < degenerate_tol or nu == 0.0 or nv == 0.0:
+        return None
+    return SimilarityTransform(
+        scale=nv / nu, rotation=rotation_between(du, dv), source_origin=a0, target_origin=b0
+    )
+
+
+# --------------------------------------------------------------------------- key targets
+
+
+@dataclass(frozen=True)
+class RelativeTarget:
+    """A key target given relative to the (resolved) target of an earlier key.
+
+    Attributes:
+        ref_key: index of the earlier key time (0-based key index, not a sample index).
+        offset: displacement from that key's target: position shape (d,); for orientation
+            a yaw difference [rad] shape (1,) or a body-frame rotation vector shape (3,).
+    """
+
+    ref_key: int
+    offset: FloatArray
+
+
+KeyTarget = ArrayLike | RelativeTarget | None
+
+
+def resolve_key_targets(
+    own: FloatArray, targets: Sequence[KeyTarget], *, demo: str = ""
+) -> FloatArray:
+    """Resolve position targets of every key (fixed, relative or free) to points.
+
+    Rules (module docstring): a free key keeps its own displacement from the previous
+    constrained key, else from the next one; a relative target is its reference key's
+    target plus the offset. When no key is fixed, the first key is pinned where it is.
+
+    Args:
+        own: the demonstration's effector positions at its key times, shape (K, d).
+        targets: one entry per key: a point shape (d,), a :class:`RelativeTarget`, or None.
+        demo: name used in error messages.
+
+    Returns:
+        Resolved targets, shape (K, d).
+
+    Raises:
+        NormalizationError: wrong number of targets, wrong shapes, or a relative target that
+            refers to itself, a later key or a key out of range.
+    """
+    k_count, d = own.shape
+    if len(targets) != k_count:
+        raise NormalizationError(
+            f"{len(targets)} key targets given for {k_count} key times", demo=demo
+        )
+    fixed: dict[int, FloatArray] = {}
+    relative: dict[int, RelativeTarget] = {}
+    for i, t in enumerate(targets):
+        if t is None:
+            continue
+        if isinstance(t, RelativeTarget):
+            if not 0 <= t.ref_key < i:
+                raise NormalizationError(
+                    f"key {i}: relative target refers to key {t.ref_key}; it must refer to an "
+                    f"earlier key in [0, {i - 1}]",
+                    demo=demo,
+                )
+            off = np.asarray(t.offset, dtype=np.float64)
+            if off.shape != (d,):
+                raise NormalizationError(
+                    f"key {i}: relative offset has shape {off.shape}, expected ({d},)", demo=demo
+                )
+            relative[i] = RelativeTarget(t.ref_key, off)
+            continue
+        p = np.asarray(t, dtype=np.float64)
+        if p.shape != (d,) or not np.isfinite(p).all():
+            raise NormalizationError(
+                f"key {i}: target {p.tolist()} has shape {p.shape}, expected finite ({d},)",
+                demo=demo,
+            )
+        fixed[i] = p
+    if not fixed and not relative:
+        return own.copy()
+    if not fixed:
+        fixed[0] = own[0].copy()
+        relative.pop(0, None)
+    constrained = sorted(set(fixed) | set(relative))
+    out: dict[int, FloatArray] = dict(fixed)
+
+    def free_ref(i: int) -> int | None:
+        before = [c for c in constrained if c < i]
+        if before:  # the previous constrained key, once it is resolved
+            return before[-1] if before[-1] in out else None
+        after = [c for c in constrained if c > i and c in out]
+        return after[0] if after else None
+
+    for _ in range(k_count + 1):
+        progressed = False
+        for i in range(k_count):
+            if i in out:
+                continue
+            if i in relative:
+                r = relative[i]
+                if r.ref_key in out:
+                    out[i] = out[r.ref_key] + r.offset
+                    progressed = True
+            else:
+                c = free_ref(i)
+                if c is not None:
+                    out[i] = out[c] + (own[i] - own[c])
+                    progressed = True
+        if len(out) == k_count or not progressed:
+            break
+    if len(out) != k_count:  # pragma: no cover - the rules above always terminate resolved
+        missing = sorted(set(range(k_count)) - set(out))
+        raise NormalizationError(f"key targets {missing} cannot be resolved", demo=demo)
+    return np.stack([out[i] for i in range(k_count)])
+
+
+def _resolve_orientation_targets(
+    own: FloatArray, targets: Sequence[KeyTarget], kind: str, demo: str
+) -> FloatArray | None:
+    """Resolve effector orientation targets; None when no key has one.
+
+    Args:
+        own: the effector's orientation at the keys: yaw shape (K,) or quaternions (K, 4).
+        targets: per key: yaw (scalar or (1,)) / quaternion (4,), a :class:`RelativeTarget`
+            (yaw difference (1,) / body-frame rotation vector (3,)), or None.
+        kind: "yaw" or "quaternion".
+        demo: name for messages.
+
+    Returns:
+        Resolved yaw targets (K,) or quaternion targets (K, 4), or None.
+    """
+    k_count = own.shape[0]
+    if len(targets) != k_count:
+        raise NormalizationError(
+            f"{len(targets)} orientation targets given for {k_count} key times", demo=demo
+        )
+    if all(t is None for t in targets):
+        return None
+    if kind == "yaw":
+        # Angles are unwrapped relative to each other, so resolve them as 1-D positions.
+        own_u = np.unwrap(own).reshape(-1, 1)
+        pos_targets: list[KeyTarget] = []
+        for i, t in enumerate(targets):
+            if t is None or isinstance(t, RelativeTarget):
+                if isinstance(t, RelativeTarget):
+                    t = RelativeTarget(t.ref_key, np.asarray(t.offset, dtype=float).reshape(1))
+                pos_targets.append(t)
+            else:
+                val = float(np.asarray(t, dtype=float).reshape(-1)[0])
+                # the representative of the target nearest to the key's own unwrapped angle
+                val = own_u[i, 0] + float(wrap_angle(val - own_u[i, 0]))
+                pos_targets.append(np.array([val]))
+        return resolve_key_targets(own_u, pos_targets, demo=demo)[:, 0]
+    # quaternions: resolve through the same rules with rotations instead of vectors
+    fixed: dict[int, FloatArray] = {}
+    relative: dict[int, RelativeTarget] = {}
+    for i, t in enumerate(targets):
+        if t is None:
+            continue
+        if isinstance(t, RelativeTarget):
+            if not 0 <= t.ref_key < i:
+                raise NormalizationError(
+                    f"key {i}: relative orientation target refers to key {t.ref_key}",
+                    demo=demo,
+                )
+            relative[i] = RelativeTarget(t.ref_key, np.asarray(t.offset, dtype=float).reshape(3))
+        else:
+            q = np.asarray(t, dtype=float).reshape(-1)
+            if q.shape != (4,) or not np.isfinite(q).all() or np.linalg.norm(q) == 0.0:
+                raise NormalizationError(
+                    f"key {i}: orientation target {q.tolist()} is not a quaternion", demo=demo
+                )
+            fixed[i] = q / np.linalg.norm(q)
+    if not fixed:
+        fixed[0] = own[0].copy()
+        relative.pop(0, None)
+    constrained = sorted(set(fixed) | set(relative))
+    out: dict[int, FloatArray] = dict(fixed)
+    for _ in range(k_count + 1):
+        progressed = False
+        for i in range(k_count):
+            if i in out:
+                continue
+            if i in relative:
+                r = relative[i]
+                if r.ref_key in out:
+                    out[i] = quat_multiply(out[r.ref_key], quat_exp(r.offset))
+                    progressed = True
+                continue
+            before = [c for c in constrained if c < i]
+            if before:
+                c = before[-1] if before[-1] in out else -1
+            else:
+                after = [c for c in constrained if c > i and c in out]
+                c = after[0] if after else -1
+            if c >= 0:
+                rel = quat_multiply(quat_conjugate(own[c]), own[i])
+                out[i] = quat_multiply(out[c], rel)
+                progressed = True
+        if len(out) == k_count or not progressed:
+            break
+    return np.stack([out[i] for i in range(k_count)])
+
+
+# --------------------------------------------------------------------------- normalisation
+
+
+def _rotate_yaw(yaw: FloatArray, rot: FloatArray) -> FloatArray:
+    """Headings after rotating the world by ``rot`` (2x2, or 3x3 projected on the plane)."""
+    h = np.stack([np.cos(yaw), np.sin(yaw)], axis=-1)
+    if rot.shape == (3, 3):
+        h3 = np.concatenate([h, np.zeros((*h.shape[:-1], 1))], axis=-1) @ rot.T
+        return np.asarray(np.arctan2(h3[..., 1], h3[..., 0]), dtype=np.float64)
+    h2 = h @ rot.T
+    return np.asarray(np.arctan2(h2[..., 1], h2[..., 0]), dtype=np.float64)
+
+
+def _rotate_quat(q: FloatArray, rot: FloatArray) -> FloatArray:
+    """Orientations after rotating the world by ``rot`` (3x3; a 2x2 turns about z)."""
+    if rot.shape == (2, 2):
+        th = float(np.arctan2(rot[1, 0], rot[0, 0]))
+        qr = np.array([np.cos(0.5 * th), 0.0, 0.0, np.sin(0.5 * th)])
+    else:
+        qr = quat_from_matrix(rot)
+    return quat_multiply(qr, q)
+
+
+def normalize_demo(
+    demo: Demonstration,
+    key_targets: Sequence[KeyTarget],
+    *,
+    orientation_targets: Sequence[KeyTarget] | None = None,
+    degenerate_tol: float | None = None,
+    keys: Sequence[int] | None = None,
+) -> Demonstration:
+    """Map a demonstration segment by segment so its key positions land on their targets.
+
+    Args:
+        demo: the demonstration (2D or 3D positions).
+        key_targets: one entry per key time of ``demo``: the effector's target position,
+            shape (d,); a :class:`RelativeTarget`; or None (free, see the module docstring).
+        orientation_targets: optional, one entry per key time: the effector's target yaw
+            [rad] or quaternion (w, x, y, z), a :class:`RelativeTarget`, or None. Requires the
+            effector to carry orientation.
+        degenerate_tol: segments whose source or target displacement is shorter than this
+            [data units] are translated instead of scaled and rotated; default 1e-6 times the
+            RMS spread of the demonstration's effector path.
+        keys: the key sample indices to cut at, default :func:`~learner.keytimes.key_times`.
+
+    Returns:
+        A new demonstration (same name, label, times and contact) with every point mapped.
+
+    Raises:
+        NormalizationError: targets of the wrong number or shape, orientation targets for an
+            effector without orientation, or keys that are not sorted sample indices.
+    """
+    ks = list(key_times(demo) if keys is None else keys)
+    n = demo.n_samples
+    increasing = all(b > a for a, b in itertools.pairwise(ks))
+    if not ks or ks[0] != 0 or ks[-1] != n - 1 or not increasing:
+        raise NormalizationError(
+            f"keys {ks} must be strictly increasing sample indices from 0 to {n - 1}",
+            demo=demo.name,
+        )
+    eff = demo.effector
+    dim = eff.shape[1]
+    if degenerate_tol is None:
+        spread = float(np.sqrt(np.mean(np.sum((eff - eff.mean(axis=0)) ** 2, axis=1))))
+        degenerate_tol = 1e-6 * max(spread, 1e-300)
+    own = eff[ks]
+    target = resolve_key_targets(own, key_targets, demo=demo.name)
+
+    eff_kind = demo.orientation_kind(EFFECTOR)
+    o_targets = None
+    if orientation_targets is not None:
+        if eff_kind is None:
+            if any(t is not None for t in orientation_targets):
+                raise NormalizationError(
+                    "orientation targets given but the effector has no orientation",
+                    demo=demo.name,
+                )
+        else:
+            o_targets = _resolve_orientation_targets(
+                demo.orientations[EFFECTOR][ks], orientation_targets, eff_kind, demo.name
+            )
+
+    positions = {k: np.array(v, dtype=np.float64, copy=True) for k, v in demo.positions.items()}
+    orientations = {
+        k: np.array(v, dtype=np.float64, copy=True) for k, v in demo.orientations.items()
+    }
+    for s in range(len(ks) - 1):
+        a, b = ks[s], ks[s + 1]
+        lo = a if s == 0 else a + 1  # the shared key sample belongs to the earlier segment
+        idx = np.arange(lo, b + 1)
+        tr = segment_transform(own[s], own[s + 1], target[s], target[s + 1], degenerate_tol)
+        tau = (idx - a) / float(b - a)
+        if tr is None:
+            shift = (1.0 - tau)[:, None] * (target[s] - own[s]) + tau[:, None] * (
+                target[s + 1] - own[s + 1]
+            )
+            rot = np.eye(dim)
+            for name, p in demo.positions.items():
+                positions[name][idx] = p[idx] + shift
+        else:
+            rot = tr.rotation
+            for name, p in demo.positions.items():
+                positions[name][idx] = tr.apply(p[idx])
+        for name, o in demo.orientations.items():
+            if o.ndim == 1:
+                orientations[name][idx] = _rotate_yaw(o[idx], rot)
+            else:
+                orientations[name][idx] = _rotate_quat(o[idx], rot)
+        if o_targets is not None:
+            _correct_orientation(
+                orientations[EFFECTOR], demo.orientations[EFFECTOR], idx, tau, a, b, rot, o_targets,
+                s, str(eff_kind),
+            )  # fmt: skip
+    for name, o in orientations.items():
+        if o.ndim == 1:
+            orientations[name] = wrap_angle(o)
+    return Demonstration(
+        name=demo.name,
+        label=demo.label,
+        t=demo.t.copy(),
+        positions=positions,
+        contact=demo.contact.copy(),
+        orientations=orientations,
+        path=demo.path,
+    )
+
+
+def _correct_orientation(
+    out: FloatArray,
+    original: FloatArray,
+    idx: NDArray[np.intp],
+    tau: FloatArray,
+    a: int,
+    b: int,
+    rot: FloatArray,
+    targets: FloatArray,
+    s: int,
+    kind: str,
+) -> None:
+    """Blend the world-frame orientation corrections of a segment's two ends (in place)."""
+    if kind == "yaw":
+        ends = _rotate_yaw(original[[a, b]], rot)
+        d0 = float(wrap_angle(targets[s] - ends[0]))
+        d1 = float(wrap_angle(targets[s + 1] - ends[1]))
+        out[idx] = out[idx] + (1.0 - tau) * d0 + tau * d1
+        return
+    ends = _rotate_quat(original[[a, b]], rot)
+    v0 = quat_log(quat_multiply(targets[s], quat_conjugate(ends[0])))
+    v1 = quat_log(quat_multiply(targets[s + 1], quat_conjugate(ends[1])))
+    v = (1.0 - tau)[:, None] * v0 + tau[:, None] * v1
+    q = quat_multiply(quat_exp(v), out[idx])
+    out[idx] = q / np.linalg.norm(q, axis=-1, keepdims=True)

@@ -1,0 +1,351 @@
+"""Recognise a demonstration by the likelihood of its path under each label's tube.
+
+For every label of a training set, the tube is made *for the test demonstration's own scene*
+(:meth:`~learner.demonstration.Demonstration.initial_environment`) with its start pinned to
+the test's first effector sample, so every label is asked the same question: "had this motion
+been demonstrated here, from here, how likely is this path?" (Section V.A of the paper).
+Pinning the start matters where the start is free, e.g. LASA shapes, whose only variable is
+the common end point: without it the comparison would be dominated by where the strokes
+begin.
+
+**Score.** The test path is aligned to the tube mean by DTW (:func:`learner.dtw.dtw`). At each
+tube step ``n`` the Gaussian log-density ``log N(x; mean_n, Sigma_n)`` of the test samples
+matched to ``n`` is averaged, and the score is the *mean over the N tube steps*
+(:func:`tube_log_likelihood`) [nats per step]. The mean, not the sum: tubes of different
+labels have different numbers of steps and tests have different lengths, and a sum would
+favour short tubes (fewer negative terms) regardless of fit; the per-step mean is the
+average log-density along the tube, comparable between labels.
+
+**Structure.** Contact changes are the motion's skeleton. A test whose number of key times
+differs from the label's demonstrations', or whose contact flags at the key times differ,
+cannot be that motion: its score is ``-inf`` with the reason. So is a label whose tube cannot
+be made for the test's scene (it needs an object the test lacks) or whose own demonstrations
+disagree (its variables cannot be identified); nothing raises for one bad label.
+
+**Several patterns per label** (:mod:`learner.multimodel`): with ``split=True`` (default) each
+label's set is split into patterns once, at construction; a label is scored by its best
+sub-tube, and :attr:`Score.group` says which.
+
+**Cache.** A tube depends on the label (and group), the initial states of the objects its
+variables refer to, and the pinned start; tubes are cached on exactly these (an LRU of
+``cache_size`` entries), so scoring several tests of the same scene and start, or re-scoring
+one, makes each tube once.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from learner.demonstration import Demonstration, Environment
+from learner.dtw import dtw
+from learner.errors import LearnerError
+from learner.keytimes import contact_at_keys, key_time_table, key_times
+from learner.motion_vars import (
+    DEFAULT_ORIENTATION_THRESHOLD,
+    DEFAULT_RELEVANCE,
+    MotionVariable,
+    identify_motion_variables,
+    relevant_objects,
+    scene_scale,
+)
+from learner.multimodel import DEFAULT_GAP_RATIO, make_multi_pft, split_patterns
+from learner.pft import DEFAULT_FLOOR_RATIO
+from learner.similar import extract_relevant_states
+from learner.tube import Tube
+
+__all__ = ["LabelModel", "Recognizer", "Score", "tube_log_likelihood"]
+
+FloatArray = NDArray[np.float64]
+
+_LOG_2PI = float(np.log(2.0 * np.pi))
+
+
+@dataclass(frozen=True)
+class Score:
+    """How well one label explains a test demonstration.
+
+    Attributes:
+        label: the label.
+        log_likelihood: mean Gaussian log-density per tube step [nats], ``-inf`` when the
+            label cannot explain the test.
+        reason: why the score is ``-inf`` (empty otherwise).
+        group: index of the best sub-tube (pattern) of the label, or None.
+    """
+
+    label: str
+    log_likelihood: float
+    reason: str = ""
+    group: int | None = None
+
+
+def tube_log_likelihood(tube: Tube, path: ArrayLike) -> float:
+    """Mean over tube steps of the average log-density of the DTW-matched path samples.
+
+    Args:
+        tube: the tube (mean (N, d), covariance (N, d, d)).
+        path: effector positions of the test, shape (n, d).
+
+    Returns:
+        The score [nats per step] (module docstring).
+
+    Raises:
+        LearnerError: the path's dimension differs from the tube's (DTW error).
+    """
+    x = np.asarray(path, dtype=np.float64)
+    w = dtw(tube.mean, x).path
+    n_steps, d = tube.mean.shape
+    chol = np.linalg.cholesky(tube.covariance)
+    log_det_half = np.sum(np.log(np.diagonal(chol, axis1=1, axis2=2)), axis=1)  # (N,)
+    steps = w[:, 0]
+    diff = x[w[:, 1]] - tube.mean[steps]  # (p, d)
+    z = np.linalg.solve(chol[steps], diff[:, :, None])[:, :, 0]
+    logpdf = -0.5 * (np.sum(z * z, axis=1) + d * _LOG_2PI) - log_det_half[steps]
+    per_step = np.bincount(steps, weights=logpdf, minlength=n_steps) / np.bincount(
+        steps, minlength=n_steps
+    )
+    return float(np.mean(per_step))
+
+
+@dataclass(frozen=True)
+class LabelModel:
+    """What the recogniser knows about one label, computed once.
+
+    Attributes:
+        label: the label.
+        demos: its demonstrations.
+        variables: its motion variables (empty when ``error``).
+        n_keys: number of key times of its demonstrations (0 when ``error``).
+        contact: contact flag at each key, shape (K,).
+        groups: the demonstrations of each pattern.
+        scale: the scene scale L of all its demonstrations [data units].
+        error: why the label cannot be used, or "".
+    """
+
+    label: str
+    demos: list[Demonstration]
+    variables: list[MotionVariable]
+    n_keys: int
+    contact: NDArray[np.int8]
+    groups: list[list[Demonstration]]
+    scale: float
+    error: str = ""
+
+
+class Recognizer:
+    """Scores test demonstrations against the tubes of every label of a training set.
+
+    Args:
+        train: label -> its demonstrations.
+        relevance: motion-variable threshold as a fraction of the scene scale.
+        orientation_threshold: orientation threshold [rad].
+        n_similar: similarly initialised demonstrations per tube (default min(D, 10)).
+        split: split labels into patterns (:mod:`learner.multimodel`).
+        gap_ratio: split threshold.
+        pin_start: pin every tube's start to the test's first sample.
+        floor_ratio: smallest tube standard deviation as a fraction of the scene scale.
+        cache_size: number of tubes kept.
+
+    Raises:
+        LearnerError: ``train`` is empty or a label has no demonstrations.
+    """
+
+    def __init__(
+        self,
+        train: Mapping[str, Sequence[Demonstration]],
+        *,
+        relevance: float = DEFAULT_RELEVANCE,
+        orientation_threshold: float = DEFAULT_ORIENTATION_THRESHOLD,
+        n_similar: int | None = None,
+        split: bool = True,
+        gap_ratio: float = DEFAULT_GAP_RATIO,
+        pin_start: bool = True,
+        floor_ratio: float = DEFAULT_FLOOR_RATIO,
+        cache_size: int = 256,
+    ) -> None:
+        if not train:
+            raise LearnerError("a recogniser needs at least one label with demonstrations")
+        empty = sorted(k for k, v in train.items() if not v)
+        if empty:
+            raise LearnerError(f"labels without demonstrations: {empty}")
+        self.n_similar = n_similar
+        self.pin_start = pin_start
+        self.floor_ratio = floor_ratio
+        self.cache_size = int(cache_size)
+        self._cache: OrderedDict[tuple[object, ...], list[Tube | LearnerError]] = OrderedDict()
+        self.models: dict[str, LabelModel] = {
+            label: self._model(
+                label, list(demos), relevance, orientation_threshold, split, gap_ratio
+            )
+            for label, demos in train.items()
+        }
+
+    @staticmethod
+    def _model(
+        label: str,
+        demos: list[Demonstration],
+        relevance: float,
+        orientation_threshold: float,
+        split: bool,
+        gap_ratio: float,
+    ) -> LabelModel:
+        try:
+            scale = scene_scale(demos)
+            table = key_time_table(demos)
+            contact = contact_at_keys(demos, table)
+            variables = identify_motion_variables(
+                demos, relevance, orientation_threshold=orientation_threshold, scale=scale
+            )
+            groups = [demos]
+            if split and len(demos) >= 3:
+                sp = split_patterns(demos, variables, gap_ratio=gap_ratio, scale=scale)
+                groups = [[demos[i] for i in g] for g in sp.groups]
+        except LearnerError as exc:
+            return LabelModel(label, demos, [], 0, np.zeros(0, np.int8), [demos], 1.0, str(exc))
+        return LabelModel(label, demos, variables, table.shape[1], contact, groups, scale)
+
+    def clear_cache(self) -> None:
+        """Forget every cached tube."""
+        self._cache.clear()
+
+    @property
+    def labels(self) -> list[str]:
+        """The labels, in training-set order."""
+        return list(self.models)
+
+    def tubes(
+        self, label: str, env: Environment, start: ArrayLike | None
+    ) -> list[Tube | LearnerError]:
+        """The (cached) sub-tubes of ``label`` for a scene and start.
+
+        Args:
+            label: one of :attr:`labels`.
+            env: the scene.
+            start: the pinned start, shape (d,), or None.
+
+        Returns:
+            One tube (or the error that prevented it) per pattern group; a tube's
+            ``environment`` holds the relevant objects only (what the cache is keyed on).
+
+        Raises:
+            LearnerError: unknown label, or the label itself is unusable.
+        """
+        if label not in self.models:
+            raise LearnerError(f"unknown label {label!r}; labels: {self.labels}")
+        model = self.models[label]
+        if model.error:
+            raise LearnerError(model.error)
+        key = self._cache_key(model, env, start)
+        hit = self._cache.get(key)
+        if hit is not None:
+            self._cache.move_to_end(key)
+            return hit
+        try:
+            relevant = extract_relevant_states(env, model.variables)
+        except LearnerError as exc:
+            return [exc for _ in model.groups]
+        tubes = make_multi_pft(
+            model.groups,
+            relevant,
+            model.variables,
+            start=start,
+            n_similar=self.n_similar,
+            scale=model.scale,
+            floor_ratio=self.floor_ratio,
+        )
+        self._cache[key] = tubes
+        while len(self._cache) > self.cache_size:
+            self._cache.popitem(last=False)
+        return tubes
+
+    @staticmethod
+    def _cache_key(
+        model: LabelModel, env: Environment, start: ArrayLike | None
+    ) -> tuple[object, ...]:
+        parts: list[object] = [model.label]
+        for name in relevant_objects(model.variables):
+            p = env.positions.get(name)
+            o = env.orientations.get(name)
+            parts.append(
+                (
+                    name,
+                    None if p is None else tuple(np.asarray(p, dtype=float).ravel().tolist()),
+                    None if o is None else tuple(np.asarray(o, dtype=float).ravel().tolist()),
+                )
+            )
+        parts.append(None if start is None else tuple(np.asarray(start, float).ravel().tolist()))
+        return tuple(parts)
+
+    def _score_label(self, model: LabelModel, demo: Demonstration, n_keys: int) -> Score:
+        if model.error:
+            return Score(model.label, -np.inf, f"label unusable: {model.error}")
+        if n_keys != model.n_keys:
+            return Score(
+                model.label,
+                -np.inf,
+                f"the test has {n_keys} key times (contact changes + first and last sample); "
+                f"{model.label!r} demonstrations have {model.n_keys}",
+            )
+        test_contact = np.asarray(demo.contact, dtype=np.int8)[key_times(demo)]
+        if not np.array_equal(test_contact, model.contact):
+            return Score(
+                model.label,
+                -np.inf,
+                f"contact at the key times is {test_contact.tolist()}; {model.label!r} "
+                f"demonstrations have {model.contact.tolist()}",
+            )
+        if demo.dim != model.demos[0].dim:
+            return Score(
+                model.label,
+                -np.inf,
+                f"the test is {demo.dim}-D, {model.label!r} is {model.demos[0].dim}-D",
+            )
+        start = demo.effector[0] if self.pin_start else None
+        tubes = self.tubes(model.label, demo.initial_environment(), start)
+        best = Score(model.label, -np.inf, "no tube could be made")
+        reasons = []
+        for g, t in enumerate(tubes):
+            if isinstance(t, LearnerError):
+                reasons.append(str(t))
+                continue
+            ll = tube_log_likelihood(t, demo.effector)
+            if ll > best.log_likelihood:
+                best = Score(model.label, ll, "", g)
+        if best.log_likelihood == -np.inf and reasons:
+            best = Score(model.label, -np.inf, "; ".join(dict.fromkeys(reasons)))
+        return best
+
+    def scores(self, demo: Demonstration) -> list[Score]:
+        """Every label's score for a test demonstration, best first.
+
+        Args:
+            demo: the test demonstration.
+
+        Returns:
+            One :class:`Score` per label, sorted by decreasing log-likelihood (ties and
+            ``-inf`` in training-set order).
+        """
+        try:
+            n_keys = len(key_times(demo))
+        except LearnerError as exc:
+            return [Score(m.label, -np.inf, f"test unusable: {exc}") for m in self.models.values()]
+        out = [self._score_label(m, demo, n_keys) for m in self.models.values()]
+        order = sorted(range(len(out)), key=lambda i: (-out[i].log_likelihood, i))
+        return [out[i] for i in order]
+
+    def classify(self, demo: Demonstration) -> str:
+        """The best label for a test demonstration.
+
+        Raises:
+            LearnerError: no label can explain the test (every score is ``-inf``); the
+                message lists each label's reason.
+        """
+        ranked = self.scores(demo)
+        if ranked[0].log_likelihood == -np.inf:
+            why = "; ".join(f"{s.label}: {s.reason}" for s in ranked)
+            raise LearnerError(f"no label explains demonstration {demo.name!r}: {why}")
+        return ranked[0].label
