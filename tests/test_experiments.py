@@ -93,8 +93,9 @@ def test_unknown_experiment_inputs():
     assert main(["experiment", "lasa", "--data", "/nonexistent/lasa", "--quiet"]) == 2
 
 
-@pytest.mark.skipif(not LASA_DIR.is_dir(), reason="the LASA dataset is not next to the project")
 def test_lasa_two_shapes_leave_one_out(tmp_path):
+    # the dataset lies beside the project (shared/ next to the clone), as in CI: fail, never skip
+    assert LASA_DIR.is_dir(), f"LASA dataset missing at {LASA_DIR}"
     r = experiments.run_lasa(
         LASA_DIR, shapes=["Angle", "Sine"], stride=10, out_dir=tmp_path, workers=1
     )
