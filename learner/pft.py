@@ -271,7 +271,10 @@ def build_pft(
         env_new,
         vars_,
         k,
-        start=s0,
+        # Similarity is judged on the relevant scene only (the paper: "relative initial positions
+        # of the box and bin"); a pinned start moves the first segment but must not pick the demos,
+        # or a random approach stroke outweighs the geometry that matters (mirrored encircle tubes).
+        start=None,
         degenerate_tol=degenerate_ratio * big_l,
         keys=[[int(x) for x in row] for row in table],
     )
