@@ -1,0 +1,430 @@
+"""The horizon's decision variables and data: what the QP and its CasADi reference share.
+
+**Who moves how.** The robot's degrees of freedom fall into three groups (found from the
+Pinocchio model's kinematic tree, so the same code runs ATHLETE and a fixed-base arm):
+
+- the *tool chain*: the actuated joints that move the tool frame (ATHLETE: limb 1's six joints;
+  Panda: all seven). They get a free position at every horizon node;
+- the *floating base* (ATHLETE only): it moves with one twist ``nu`` held over the horizon;
+- the *other joints* (ATHLETE: the five stance legs, 30 joints): each moves with one velocity
+  ``omega`` held over the horizon.
+
+Holding the base twist and the stance legs' velocities over the horizon is *move blocking*:
+these degrees of freedom are meant to stand still, and only move to correct a wheel's drift or
+bring the chassis back after a push, so a constant velocity over 0.2 s loses nothing that
+matters and keeps the QP small (106 variables for ATHLETE at N = 10 instead of 430), which is
+what lets one tick meet its 1.5 ms budget. Their limits still hold at every node exactly:
+positions move linearly, so they are extreme at the horizon's end.
+
+**Decision vector** ``x`` (:class:`Layout`), for nodes k = 1..N at times ``k * dt``::
+
+    x = [ dq_1 | dq_2 | ... | dq_N | nu | omega | s_1 ... s_N ]
+
+- ``dq_k``: tool-chain joint displacement at node k from the measured configuration [rad],
+  shape (n_tool,);
+- ``nu``: base twist (Pinocchio's local-frame convention, linear [m/s] then angular [rad/s]),
+  shape (6,) or (0,); the base displacement at node k is ``k * dt * nu``;
+- ``omega``: velocities of the other joints [rad/s], shape (n_other,); displacement
+  ``k * dt * omega``;
+- ``s_k >= 0``: tube slack at node k, in units of the ellipsoid's radius (the tool may be up to
+  ``1 + s_k`` radii from the mean).
+
+The full tangent displacement of node k (Pinocchio's ``v`` layout times time) is
+:meth:`Layout.tangent`; the configuration at node k is ``integrate(q0, tangent_k)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from executor.errors import RobotModelUnsupported, UnknownFrame
+from robot_models import Robot
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+_ONE_DOF = {
+    "JointModelRX",
+    "JointModelRY",
+    "JointModelRZ",
+    "JointModelRevoluteUnaligned",
+    "JointModelPX",
+    "JointModelPY",
+    "JointModelPZ",
+    "JointModelPrismaticUnaligned",
+}
+
+
+@dataclass(frozen=True, eq=False)
+class RobotStructure:
+    """The tool chain, base and other joints of a robot, with their indices.
+
+    Build with :meth:`from_robot`.
+
+    Attributes:
+        nq: configuration size.
+        nv: tangent size.
+        n_base: 6 for a floating base, else 0 (the base occupies v[0:6], q[0:7]).
+        joint_names: actuated joints in command order, shape (n_joints,).
+        joint_q: index in q of every actuated joint, shape (n_joints,).
+        joint_v: index in v of every actuated joint, shape (n_joints,).
+        tool: positions (into ``joint_names``) of the tool-chain joints, shape (n_tool,).
+        other: positions of the other joints, shape (n_other,).
+        tool_frame: frame id of the tool.
+        stance_frames: frame ids of the stance frames, shape (n_stance,).
+        stance_tool_cols: per stance frame, the tool-chain positions (into ``tool``) of the
+            joints that move it.
+        stance_other_cols: per stance frame, the positions (into ``other``) of the joints
+            that move it.
+        q_min: lower position limits of the actuated joints [rad], shape (n_joints,).
+        q_max: upper position limits [rad].
+        v_max: velocity limits [rad/s].
+        a_max: acceleration limits [rad/s^2].
+        chain_root: model index of the tool chain's first joint (for the reach test).
+        chain_root_frame: name of the frame at that joint's origin (None when the model has
+            none).
+        chain_reach: upper bound on the distance from the first tool-chain joint's origin to
+            the tool frame over all configurations [m].
+    """
+
+    nq: int
+    nv: int
+    n_base: int
+    joint_names: tuple[str, ...]
+    joint_q: IntArray
+    joint_v: IntArray
+    tool: IntArray
+    other: IntArray
+    tool_frame: int
+    stance_frames: IntArray
+    stance_tool_cols: tuple[IntArray, ...]
+    stance_other_cols: tuple[IntArray, ...]
+    q_min: FloatArray
+    q_max: FloatArray
+    v_max: FloatArray
+    a_max: FloatArray
+    chain_root: int
+    chain_root_frame: str | None
+    chain_reach: float
+
+    @property
+    def n_joints(self) -> int:
+        """Number of actuated joints."""
+        return len(self.joint_names)
+
+    @property
+    def n_tool(self) -> int:
+        """Number of tool-chain joints."""
+        return int(self.tool.size)
+
+    @property
+    def n_other(self) -> int:
+        """Number of other joints."""
+        return int(self.other.size)
+
+    @property
+    def n_stance(self) -> int:
+        """Number of stance frames."""
+        return int(self.stance_frames.size)
+
+    @property
+    def tool_v(self) -> IntArray:
+        """Indices in v of the tool-chain joints, shape (n_tool,)."""
+        return self.joint_v[self.tool]
+
+    @property
+    def other_v(self) -> IntArray:
+        """Indices in v of the other joints, shape (n_other,)."""
+        return self.joint_v[self.other]
+
+    @classmethod
+    def from_robot(cls, robot: Robot) -> RobotStructure:
+        """Analyse a robot's kinematic tree.
+
+        Args:
+            robot: the robot (``robot_models.Robot``).
+
+        Returns:
+            The structure.
+
+        Raises:
+            RobotModelUnsupported: for a joint that is not one-DOF revolute or prismatic (a
+                free flyer is accepted as the root only), or an actuated joint missing from
+                the model.
+            UnknownFrame: for a tool or stance frame missing from the model.
+        """
+        model = robot.model
+        names = [str(n) for n in model.names]
+        first = 1
+        n_base = 0
+        if robot.floating_base:
+            if model.njoints < 2 or model.joints[1].shortname() != "JointModelFreeFlyer":
+                raise RobotModelUnsupported(
+                    names[1] if model.njoints > 1 else "<none>",
+                    "a floating-base robot needs a free-flyer root joint",
+                )
+            first, n_base = 2, 6
+        for j in range(first, model.njoints):
+            kind = model.joints[j].shortname()
+            if kind not in _ONE_DOF:
+                raise RobotModelUnsupported(
+                    names[j], f"type {kind} is not supported; supported: {sorted(_ONE_DOF)}"
+                )
+        limits = robot.limits
+        jids = []
+        for name in limits.names:
+            if name not in names:
+                raise RobotModelUnsupported(name, "actuated joint missing from the model")
+            jids.append(names.index(name))
+        if sorted(jids) != list(range(first, model.njoints)):
+            raise RobotModelUnsupported(
+                robot.name, "every non-root joint of the model must be actuated (in limits)"
+            )
+        joint_q = np.array([model.idx_qs[j] for j in jids], dtype=np.int64)
+        joint_v = np.array([model.idx_vs[j] for j in jids], dtype=np.int64)
+
+        def frame(name: str) -> int:
+            if not model.existFrame(name):
+                raise UnknownFrame(name, [f.name for f in model.frames])
+            return int(model.getFrameId(name))
+
+        tool_frame = frame(robot.tool_frame)
+        tool_joint = int(model.frames[tool_frame].parentJoint)
+        support = set(int(j) for j in model.supports[tool_joint])
+        tool = np.array([i for i, j in enumerate(jids) if j in support], dtype=np.int64)
+        other = np.array([i for i, j in enumerate(jids) if j not in support], dtype=np.int64)
+        if tool.size == 0:
+            raise RobotModelUnsupported(robot.tool_frame, "no actuated joint moves the tool")
+        stance = np.array([frame(n) for n in robot.stance_frames], dtype=np.int64)
+        tool_pos = {int(i): k for k, i in enumerate(tool)}
+        other_pos = {int(i): k for k, i in enumerate(other)}
+        st_tool, st_other = [], []
+        for fid in stance:
+            sup = set(int(j) for j in model.supports[int(model.frames[int(fid)].parentJoint)])
+            members = [i for i, j in enumerate(jids) if j in sup]
+            st_tool.append(np.array([tool_pos[i] for i in members if i in tool_pos], np.int64))
+            st_other.append(np.array([other_pos[i] for i in members if i in other_pos], np.int64))
+        chain = [jids[int(i)] for i in tool]
+        root = min(chain)
+        reach = _chain_reach(model, root, tool_frame)
+        root_frames = [
+            f.name
+            for f in model.frames
+            if f.type == pin.FrameType.JOINT and int(f.parentJoint) == root
+        ]
+        return cls(
+            nq=int(model.nq),
+            nv=int(model.nv),
+            n_base=n_base,
+            joint_names=tuple(limits.names),
+            joint_q=joint_q,
+            joint_v=joint_v,
+            tool=tool,
+            other=other,
+            tool_frame=tool_frame,
+            stance_frames=stance,
+            stance_tool_cols=tuple(st_tool),
+            stance_other_cols=tuple(st_other),
+            q_min=np.array(limits.q_min, dtype=np.float64),
+            q_max=np.array(limits.q_max, dtype=np.float64),
+            v_max=np.array(limits.v_max, dtype=np.float64),
+            a_max=np.array(limits.a_max, dtype=np.float64),
+            chain_root=root,
+            chain_root_frame=root_frames[0] if root_frames else None,
+            chain_reach=reach,
+        )
+
+
+def _chain_reach(model: pin.Model, root: int, tool_frame: int) -> float:
+    """Sum of the link offsets from joint ``root`` to the tool frame (a bound on its reach).
+
+    Prismatic joints along the chain add their travel (the largest absolute limit).
+    """
+    frame = model.frames[tool_frame]
+    total = float(np.linalg.norm(frame.placement.translation))
+    j = int(frame.parentJoint)
+    while j > root:
+        total += float(np.linalg.norm(model.jointPlacements[j].translation))
+        kind = model.joints[j].shortname()
+        if kind.startswith("JointModelP"):
+            iq = model.idx_qs[j]
+            total += float(
+                max(abs(model.lowerPositionLimit[iq]), abs(model.upperPositionLimit[iq]))
+            )
+        j = int(model.parents[j])
+    return total
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Where each block sits in the decision vector x (see the module docstring).
+
+    Attributes:
+        horizon: number of nodes N.
+        dt: node spacing [s].
+        n_tool: tool-chain joints per node.
+        n_base: base twist size (6 or 0).
+        n_other: other joints.
+    """
+
+    horizon: int
+    dt: float
+    n_tool: int
+    n_base: int
+    n_other: int
+
+    @property
+    def n(self) -> int:
+        """Size of x."""
+        return self.horizon * self.n_tool + self.n_base + self.n_other + self.horizon
+
+    @property
+    def nu(self) -> slice:
+        """The base twist block."""
+        start = self.horizon * self.n_tool
+        return slice(start, start + self.n_base)
+
+    @property
+    def omega(self) -> slice:
+        """The other joints' velocity block."""
+        start = self.horizon * self.n_tool + self.n_base
+        return slice(start, start + self.n_other)
+
+    @property
+    def slack(self) -> slice:
+        """The tube slack block, one per node."""
+        start = self.horizon * self.n_tool + self.n_base + self.n_other
+        return slice(start, start + self.horizon)
+
+    def tool_col(self, node: int, joint: int) -> int:
+        """Column of tool-chain joint ``joint`` at node ``node`` (1-based node)."""
+        return (node - 1) * self.n_tool + joint
+
+    def tool_block(self, x: FloatArray) -> FloatArray:
+        """The tool-chain displacements of ``x`` as shape (N, n_tool) (a view)."""
+        return x[: self.horizon * self.n_tool].reshape(self.horizon, self.n_tool)
+
+    @property
+    def node_times(self) -> FloatArray:
+        """Times of the nodes k * dt, k = 1..N [s], shape (N,)."""
+        return self.dt * np.arange(1, self.horizon + 1, dtype=np.float64)
+
+    def tangent(self, x: FloatArray, structure: RobotStructure) -> FloatArray:
+        """Tangent displacements of every node from q0, shape (N, nv).
+
+        Args:
+            x: decision vector, shape (n,).
+            structure: the robot's structure (for the v indices).
+
+        Returns:
+            Row k-1 is node k's displacement in Pinocchio's v layout.
+        """
+        out = np.zeros((self.horizon, structure.nv))
+        out[:, structure.tool_v] = self.tool_block(x)
+        t = self.node_times[:, None]
+        if self.n_base:
+            out[:, : self.n_base] = t * x[self.nu]
+        if self.n_other:
+            out[:, structure.other_v] = t * x[self.omega]
+        return out
+
+
+@dataclass
+class HorizonProblem:
+    """Everything one tick's horizon depends on besides the linearisation.
+
+    The MPC fills one every tick; the CasADi reference solves the same one exactly.
+
+    Attributes:
+        q0: measured configuration, shape (nq,).
+        v_ref: joint velocities the horizon starts from (the last command's targets) [rad/s],
+            shape (n_joints,), within the velocity limits.
+        means: tube centre at every node [m], shape (N, 3).
+        covariances: tube covariance at every node [m^2], shape (N, 3, 3), SPD.
+        tube_active: False switches the tube rows off (the approach uses tracking only).
+        posture_tool: posture target of the tool-chain joints at every node [rad],
+            shape (N, n_tool).
+        posture_other: posture target of the other joints [rad], shape (n_other,).
+        base_target: tangent displacement from the measured base pose to the base's posture
+            [m, rad], shape (n_base,).
+        stance_velocity: target velocity of each stance frame (drift correction) [m/s],
+            shape (n_stance, 3).
+        w_posture: posture weight of this tick (larger while following a planned approach).
+        track_scale: multiplier of the tracking weight and of the slack penalty this tick
+            (the Huber reweighting of :class:`executor.objectives.TrackingObjective`), in
+            (0, 1].
+    """
+
+    q0: FloatArray
+    v_ref: FloatArray
+    means: FloatArray
+    covariances: FloatArray
+    tube_active: bool
+    posture_tool: FloatArray
+    posture_other: FloatArray
+    base_target: FloatArray
+    stance_velocity: FloatArray
+    w_posture: float
+    track_scale: float = 1.0
+    _chol_inv: FloatArray | None = None
+
+    def precision_factors(self) -> FloatArray:
+        """``L_k^-1`` for the Cholesky factors ``Sigma_k = L_k L_k^T``, shape (N, 3, 3).
+
+        Computed once per problem (the tube rows and the tracking term both need it).
+        """
+        if self._chol_inv is None:
+            self._chol_inv = np.linalg.inv(np.linalg.cholesky(self.covariances))
+        return self._chol_inv
+
+
+@dataclass
+class Linearization:
+    """Kinematics of the tool at the linearisation points, and of the stance frames at q0.
+
+    Attributes:
+        x_bar: the decision vector the kinematics were evaluated at, shape (n,).
+        tool_position: tool position at every node's linearisation point [m], shape (N, 3).
+        tool_jac_joints: d(tool position)/d(tool-chain joints) at every node, shape
+            (N, 3, n_tool) [m/rad].
+        tool_jac_base: d(tool position)/d(base tangent) at every node, shape (N, 3, n_base).
+        stance_jac_base: d(stance frame position)/d(base tangent) at q0, shape
+            (n_stance, 3, n_base).
+        stance_jac_tool: d(stance position)/d(tool-chain joints) at q0,
+            shape (n_stance, 3, n_tool).
+        stance_jac_other: d(stance position)/d(other joints) at q0,
+            shape (n_stance, 3, n_other).
+        stance_jac: the stance frames' full translational Jacobians at q0, shape
+            (n_stance, 3, nv) (the three blocks above are its columns).
+    """
+
+    x_bar: FloatArray
+    tool_position: FloatArray
+    tool_jac_joints: FloatArray
+    tool_jac_base: FloatArray
+    stance_jac_base: FloatArray
+    stance_jac_tool: FloatArray
+    stance_jac_other: FloatArray
+    stance_jac: FloatArray
+
+    def predicted_tool(self, x: FloatArray, layout: Layout) -> FloatArray:
+        """The linearised tool position at every node for a decision vector ``x`` [m].
+
+        Args:
+            x: decision vector, shape (n,).
+            layout: the layout of x.
+
+        Returns:
+            Shape (N, 3): ``p_bar_k + J_k (x_k - x_bar_k)``.
+        """
+        d_tool = layout.tool_block(x) - layout.tool_block(self.x_bar)
+        out = self.tool_position + np.einsum("kij,kj->ki", self.tool_jac_joints, d_tool)
+        if layout.n_base:
+            d_nu = x[layout.nu] - self.x_bar[layout.nu]
+            out += layout.node_times[:, None] * (self.tool_jac_base @ d_nu)
+        return out
