@@ -46,6 +46,9 @@ ATHLETE (36 joints): 600 bytes.
 ``mahalanobis`` (null when not yet known), ``inside``, ``slack``, ``solve_time_ms``,
 ``iterations``, ``last_error`` (string or null), ``gripper_closed``, ``tick_time_ms``), plus
 ``"extra"``: an object of daemon facts (e.g. ``{"state_age_ms": 12.0}``), possibly empty.
+The reader parses it with :func:`learner.safe_json.load_json`: at most
+:data:`STATUS_MAX_BYTES`, strict UTF-8, no duplicate keys, no ``NaN``/``Infinity`` literals
+(unknown numbers are ``null``); the numbers of the status fields must be finite doubles.
 
 A reader must reject a version it does not know; a writer of a new layout bumps the version.
 """
@@ -57,12 +60,13 @@ import math
 import struct
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Final
+from typing import Any, Final, cast
 
 import numpy as np
 
 from executor.errors import ExecutorError
-from executor.state import MODES, Command, FloatArray, RobotState, Status
+from executor.state import MODES, Command, FloatArray, Mode, RobotState, Status
+from learner.safe_json import clip_repr, finite_float, load_json
 
 STATE_SCHEMA: Final = "pft.state/1"
 COMMAND_SCHEMA: Final = "pft.command/1"
@@ -74,6 +78,10 @@ COMMAND_ENCODING: Final = f"application/octet-stream;{COMMAND_SCHEMA}"
 """Zenoh encoding string of a command payload."""
 STATUS_ENCODING: Final = f"application/json;{STATUS_SCHEMA}"
 """Zenoh encoding string of a status payload."""
+
+STATUS_MAX_BYTES: Final = 1024 * 1024
+"""Largest status payload :func:`decode_status` accepts by default [bytes] (1 MiB; the
+executor's own statuses are about 300 bytes plus their daemon facts)."""
 
 VERSION: Final = 1
 STATE_MAGIC: Final = b"PFTs"
@@ -280,23 +288,36 @@ def encode_status(status: Status, extra: Mapping[str, Any] | None = None) -> byt
 _STATUS_FLOATS = ("stamp", "progress", "step", "mahalanobis", "slack", "solve_time_ms")
 
 
-def decode_status(payload: bytes | bytearray | memoryview | str) -> StatusMessage:
+def decode_status(
+    payload: bytes | bytearray | memoryview | str, *, max_bytes: int = STATUS_MAX_BYTES
+) -> StatusMessage:
     """Decode ``pft.status/1`` JSON.
+
+    Args:
+        payload: UTF-8 JSON bytes or text.
+        max_bytes: larger payloads are rejected before parsing [bytes].
 
     Returns:
         The status and the daemon facts.
 
     Raises:
-        CodecError: not JSON, wrong schema, a missing field or a field of the wrong type.
+        CodecError: too large, not strict UTF-8, not JSON (line, column), nested too deeply,
+            duplicate keys, ``NaN``/``Infinity`` literals (field ``json``); wrong schema, a
+            missing field, a field of the wrong type, a number that is not a finite double
+            (the field at fault).
     """
-    try:
-        obj = json.loads(payload if isinstance(payload, str) else _as_bytes(payload))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise CodecError("status", "json", f"not valid JSON: {exc}") from exc
+    obj = load_json(
+        payload,
+        "",
+        max_bytes=max_bytes,
+        error=lambda reason: CodecError("status", "json", reason),
+    )
     if not isinstance(obj, dict):
         raise CodecError("status", "json", f"expected an object, got {type(obj).__name__}")
     if obj.get("schema") != STATUS_SCHEMA:
-        raise CodecError("status", "schema", f"{obj.get('schema')!r}, expected {STATUS_SCHEMA!r}")
+        raise CodecError(
+            "status", "schema", f"{clip_repr(obj.get('schema'))}, expected {STATUS_SCHEMA!r}"
+        )
 
     def number(name: str, nullable: bool = False, default: float | None = None) -> float:
         if name not in obj:
@@ -306,37 +327,39 @@ def decode_status(payload: bytes | bytearray | memoryview | str) -> StatusMessag
         value = obj[name]
         if value is None and nullable:
             return math.nan
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise CodecError("status", name, f"expected a number, got {value!r}")
-        return float(value)
+        return finite_float(value, "", lambda reason: CodecError("status", name, reason))
 
     def flag(name: str, default: bool | None = None) -> bool:
         value = obj.get(name, default)
         if not isinstance(value, bool):
-            raise CodecError("status", name, f"expected true or false, got {value!r}")
+            raise CodecError("status", name, f"expected true or false, got {clip_repr(value)}")
         return value
 
     mode = obj.get("mode")
-    if mode not in MODES:
-        raise CodecError("status", "mode", f"{mode!r}; valid: {', '.join(MODES)}")
+    if not isinstance(mode, str) or mode not in MODES:
+        raise CodecError("status", "mode", f"{clip_repr(mode)}; valid: {', '.join(MODES)}")
     tube_id = obj.get("tube_id")
     if not isinstance(tube_id, str):
-        raise CodecError("status", "tube_id", f"expected a string, got {tube_id!r}")
+        raise CodecError("status", "tube_id", f"expected a string, got {clip_repr(tube_id)}")
     last_error = obj.get("last_error")
     if last_error is not None and not isinstance(last_error, str):
-        raise CodecError("status", "last_error", f"expected a string or null, got {last_error!r}")
+        raise CodecError(
+            "status", "last_error", f"expected a string or null, got {clip_repr(last_error)}"
+        )
     iterations = obj.get("iterations")
     if isinstance(iterations, bool) or not isinstance(iterations, int):
-        raise CodecError("status", "iterations", f"expected an integer, got {iterations!r}")
+        raise CodecError(
+            "status", "iterations", f"expected an integer, got {clip_repr(iterations)}"
+        )
     extra = obj.get("extra", {})
     if not isinstance(extra, dict):
-        raise CodecError("status", "extra", f"expected an object, got {extra!r}")
+        raise CodecError("status", "extra", f"expected an object, got {clip_repr(extra)}")
     values = {name: number(name, nullable=True) for name in _STATUS_FLOATS}
     if math.isnan(values["stamp"]):
         raise CodecError("status", "stamp", "null, expected a number")
     status = Status(
         stamp=values["stamp"],
-        mode=mode,
+        mode=cast(Mode, mode),  # checked against MODES above
         tube_id=tube_id,
         progress=values["progress"],
         step=values["step"],

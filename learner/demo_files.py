@@ -20,7 +20,8 @@ The robot's point is ``effector`` and must be present. NAME is made of ASCII let
 
 Every defect is reported as one :class:`~learner.errors.DemonstrationError` naming the file,
 the 1-based line (the header is line 1) and the column. Surrounding spaces in cells are
-ignored, a UTF-8 byte-order mark is accepted, and blank lines are skipped.
+ignored, a UTF-8 byte-order mark is accepted, and blank lines are skipped. Files larger than
+:data:`DEFAULT_MAX_BYTES` (or the reader's ``max_bytes``) are rejected before they are read.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ from numpy.typing import NDArray
 from learner.atomic import atomic_write
 from learner.demonstration import EFFECTOR, Demonstration, FloatArray
 from learner.errors import DemonstrationError
+from learner.safe_json import clip_repr
 
 POINT_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_-]*")
 """Valid names of points of interest (CSV column prefixes and environment keys)."""
@@ -46,6 +48,12 @@ MIN_QUATERNION_NORM = 1e-6
 
 UNIT_NORM_TOLERANCE = 1e-12
 """Quaternions whose norm is within this of 1 are kept bit for bit (exact round trips)."""
+
+DEFAULT_MAX_BYTES = 256 * 1024 * 1024
+"""Largest demonstration file read by default [bytes]: 256 MiB (``max_bytes`` of the readers)."""
+
+_MAX_HEADER_CELL = 80
+"""Header cells longer than this are cut in messages and in ``DemonstrationError.column``."""
 
 _COMPONENTS = ("x", "y", "z", "yaw", "qw", "qx", "qy", "qz")
 _QUATERNION = ("qw", "qx", "qy", "qz")
@@ -57,8 +65,11 @@ _FORM_HELP = (
 
 
 def normalize_quaternions(q: FloatArray) -> tuple[FloatArray, int | None]:
-    """Scale quaternions to unit norm.
+    """Scale quaternions to unit norm, without overflow or underflow.
 
+    Each row is divided by its largest absolute component before its norm is taken, so
+    ``[1e308, 1e308, 0, 0]`` (whose norm overflows a double) gives ``[0.7071..., 0.7071...,
+    0, 0]`` and ``[1e-200, 0, 0, 0]`` gives ``[1, 0, 0, 0]`` before the norm floor applies.
     Rows already within :data:`UNIT_NORM_TOLERANCE` of unit norm are returned unchanged, so
     that a written file reads back bit for bit.
 
@@ -72,12 +83,18 @@ def normalize_quaternions(q: FloatArray) -> tuple[FloatArray, int | None]:
         meaningless.
     """
     rows = np.atleast_2d(np.asarray(q, dtype=np.float64))
-    norm = np.linalg.norm(rows, axis=1)
-    bad = np.flatnonzero(~(norm >= MIN_QUATERNION_NORM))
+    finite = np.asarray(np.isfinite(rows).all(axis=1))
+    clean = np.where(finite[:, None], rows, 0.0)
+    big = np.abs(clean).max(axis=1)  # the largest component: the norm is in [big, 2 big]
+    scaled = clean / np.where(big > 0.0, big, 1.0)[:, None]
+    scaled_norm = np.linalg.norm(scaled, axis=1)  # in [1, 2], or 0 for a zero row
+    # norm = scaled_norm * big, compared without forming it (it may overflow)
+    bad = np.flatnonzero(~finite | ~(big >= MIN_QUATERNION_NORM / np.maximum(scaled_norm, 1.0)))
     if bad.size:
         return rows.reshape(np.shape(q)).copy(), int(bad[0])
-    scale = np.where(np.abs(norm - 1.0) <= UNIT_NORM_TOLERANCE, 1.0, norm)
-    unit = rows / scale[:, None]
+    # big <= 2 is enough to see a norm near 1 (the norm is at least big)
+    unit_norm = np.abs(scaled_norm * np.minimum(big, 2.0) - 1.0) <= UNIT_NORM_TOLERANCE
+    unit = np.where(unit_norm[:, None], rows, scaled / scaled_norm[:, None])
     return unit.reshape(np.shape(q)), None
 
 
@@ -100,6 +117,11 @@ class _Layout:
         self.dim = 3 if any("z" in parts for parts in self.points.values()) else 2
 
 
+def _cell_name(cell: str) -> str:
+    """A header cell as it is named in an error: cut to :data:`_MAX_HEADER_CELL` characters."""
+    return cell if len(cell) <= _MAX_HEADER_CELL else cell[:_MAX_HEADER_CELL] + "..."
+
+
 def _check_header(path: str, header: list[str]) -> _Layout:
     """Check the header row; raises DemonstrationError for the first defect found."""
     seen: dict[str, int] = {}
@@ -111,13 +133,16 @@ def _check_header(path: str, header: list[str]) -> _Layout:
         if cell in seen:
             raise DemonstrationError(
                 path,
-                f"duplicate column: header cells {seen[cell] + 1} and {k + 1} are both {cell!r}",
+                f"duplicate column: header cells {seen[cell] + 1} and {k + 1} are both "
+                f"{clip_repr(cell)}",
                 1,
-                cell,
+                _cell_name(cell),
             )
         seen[cell] = k
         if cell not in ("t", "contact") and _COLUMN.fullmatch(cell) is None:
-            raise DemonstrationError(path, f"unknown column {cell!r}; {_FORM_HELP}", 1, cell)
+            raise DemonstrationError(
+                path, f"unknown column {clip_repr(cell)}; {_FORM_HELP}", 1, _cell_name(cell)
+            )
     if "t" not in seen:
         raise DemonstrationError(path, "missing the time column 't'", 1, "t")
     if "contact" not in seen:
@@ -197,24 +222,33 @@ def _column_name(layout: _Layout, k: int) -> str:
     return layout.header[k] if k < len(layout.header) else f"#{k + 1}"
 
 
-def read_demonstration(path: str | Path, label: str | None = None) -> Demonstration:
+def read_demonstration(
+    path: str | Path, label: str | None = None, *, max_bytes: int = DEFAULT_MAX_BYTES
+) -> Demonstration:
     """Read one demonstration CSV file.
 
     Args:
         path: the CSV file.
         label: the motion label; defaults to the name of the file's folder.
+        max_bytes: larger files are rejected without being read [bytes].
 
     Returns:
         The demonstration, named after the file stem, with ``path`` set to ``str(path)``;
         positions shape (n, dim), yaw shape (n,), unit quaternions shape (n, 4), contact int8.
 
     Raises:
-        DemonstrationError: the file cannot be read or breaks the CSV contract; the message
-            names the file, the line (header = 1) and the column.
+        DemonstrationError: the file cannot be read, is larger than ``max_bytes`` or breaks
+            the CSV contract; the message names the file, the line (header = 1) and the
+            column.
     """
     p = Path(path)
     where = str(path)
     try:
+        size = p.stat().st_size
+        if size > max_bytes:
+            raise DemonstrationError(
+                where, f"{size} bytes is more than the limit of {max_bytes} bytes"
+            )
         raw = p.read_bytes()
     except OSError as exc:
         raise DemonstrationError(where, f"cannot read the file: {exc.strerror or exc}") from exc
@@ -241,7 +275,7 @@ def read_demonstration(path: str | Path, label: str | None = None) -> Demonstrat
                         f"no header row: line {reader.line_num} holds numbers; the first line "
                         "must name the columns (t, effector.x, effector.y, ..., contact)",
                         reader.line_num,
-                        cells[0],
+                        _cell_name(cells[0]),
                     )
                 layout = _check_header(where, cells)
                 continue
@@ -273,7 +307,10 @@ def read_demonstration(path: str | Path, label: str | None = None) -> Demonstrat
     if bad.size:
         r, c = (int(v) for v in bad[0])
         raise DemonstrationError(
-            where, f"{rows[r][c]!r} is not a finite number", int(line_of[r]), layout.header[c]
+            where,
+            f"{clip_repr(rows[r][c])} is not a finite number",
+            int(line_of[r]),
+            layout.header[c],
         )
     t = np.ascontiguousarray(data[:, layout.index["t"]])
     step = np.flatnonzero(np.diff(t) <= 0.0)
@@ -292,7 +329,7 @@ def read_demonstration(path: str | Path, label: str | None = None) -> Demonstrat
         r = int(off[0])
         raise DemonstrationError(
             where,
-            f"contact is {rows[r][layout.index['contact']]!r}, expected 0 or 1",
+            f"contact is {clip_repr(rows[r][layout.index['contact']])}, expected 0 or 1",
             int(line_of[r]),
             "contact",
         )
@@ -340,7 +377,7 @@ def _to_numbers(
     for r, row in enumerate(rows):
         for c, cell in enumerate(row):
             if not _is_number(cell):
-                what = "an empty cell" if cell == "" else repr(cell)
+                what = "an empty cell" if cell == "" else clip_repr(cell)
                 raise DemonstrationError(
                     where, f"{what} is not a number", lines[r], layout.header[c]
                 )
@@ -485,13 +522,14 @@ def write_demonstration(path: str | Path, demo: Demonstration) -> None:
 # demonstration sets
 
 
-def read_demo_set(folder: str | Path) -> list[Demonstration]:
+def read_demo_set(folder: str | Path, *, max_bytes: int = DEFAULT_MAX_BYTES) -> list[Demonstration]:
     """Read every ``*.csv`` of a folder, sorted by file name, labelled with the folder name.
 
     All demonstrations of a set must have the same points, dimension and orientation kinds.
 
     Args:
         folder: the demonstration set ``DEMOS/<label>``.
+        max_bytes: the size cap of each file [bytes] (see :func:`read_demonstration`).
 
     Returns:
         The demonstrations, at least one.
@@ -507,7 +545,7 @@ def read_demo_set(folder: str | Path) -> list[Demonstration]:
     if not files:
         raise DemonstrationError(str(folder), "no demonstration files (*.csv) in this folder")
     label = root.absolute().name
-    demos = [read_demonstration(f, label) for f in files]
+    demos = [read_demonstration(f, label, max_bytes=max_bytes) for f in files]
     first = demos[0]
     for demo in demos[1:]:
         _check_same_points(first, demo)
@@ -536,7 +574,9 @@ def _describe(points: Sequence[tuple[str, str | None]]) -> str:
     return "[" + ", ".join(p if k is None else f"{p} ({k})" for p, k in points) + "]"
 
 
-def read_demo_sets(train_dir: str | Path) -> dict[str, list[Demonstration]]:
+def read_demo_sets(
+    train_dir: str | Path, *, max_bytes: int = DEFAULT_MAX_BYTES
+) -> dict[str, list[Demonstration]]:
     """Read every demonstration set below ``train_dir``.
 
     Each immediate subfolder holding at least one ``*.csv`` is one set; its name is the label.
@@ -544,6 +584,7 @@ def read_demo_sets(train_dir: str | Path) -> dict[str, list[Demonstration]]:
 
     Args:
         train_dir: the folder ``DEMOS/``.
+        max_bytes: the size cap of each file [bytes] (see :func:`read_demonstration`).
 
     Returns:
         label -> demonstrations, labels sorted.
@@ -557,7 +598,7 @@ def read_demo_sets(train_dir: str | Path) -> dict[str, list[Demonstration]]:
     sets = {}
     for sub in sorted(root.iterdir()):
         if sub.is_dir() and not sub.name.startswith(".") and any(sub.glob("*.csv")):
-            sets[sub.name] = read_demo_set(sub)
+            sets[sub.name] = read_demo_set(sub, max_bytes=max_bytes)
     if not sets:
         raise DemonstrationError(
             str(train_dir), "no demonstration sets: expected subfolders <label>/*.csv"
@@ -566,6 +607,7 @@ def read_demo_sets(train_dir: str | Path) -> dict[str, list[Demonstration]]:
 
 
 __all__ = [
+    "DEFAULT_MAX_BYTES",
     "MIN_QUATERNION_NORM",
     "POINT_NAME",
     "check_demonstration",

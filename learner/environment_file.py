@@ -23,10 +23,13 @@ from typing import Any
 
 import numpy as np
 
+from learner import safe_json
 from learner.atomic import atomic_write
 from learner.demo_files import POINT_NAME, normalize_quaternions
 from learner.demonstration import EFFECTOR, Environment, FloatArray
-from learner.errors import EnvironmentFileError, LearnerError
+from learner.errors import EnvironmentFileError
+from learner.safe_json import ErrorFactory, clip_repr
+from learner.safe_json import json_kind as _kind
 
 DEFAULT_MAX_BYTES = 16 * 1024 * 1024
 """Largest environment payload accepted by default [bytes] (16 MiB)."""
@@ -58,28 +61,13 @@ def _numbers(where: str, what: str, value: object, lengths: tuple[int, ...]) -> 
     for k, v in enumerate(value):
         if not _is_number(v):
             raise EnvironmentFileError(
-                f"{where}: {what}[{k}] is {_kind(v)} {v!r}, expected a number"
+                f"{where}: {what}[{k}] is {_kind(v)} {clip_repr(v)}, expected a number"
             )
         if not _is_finite(v):
-            raise EnvironmentFileError(f"{where}: {what}[{k}] is {v!r}, expected a finite number")
+            raise EnvironmentFileError(
+                f"{where}: {what}[{k}] is {clip_repr(v)}, expected a finite number"
+            )
     return np.array(value, dtype=np.float64)
-
-
-def _kind(value: object) -> str:
-    """The JSON type name of a parsed value."""
-    if value is None:
-        return "null"
-    if isinstance(value, bool):
-        return "a boolean"
-    if isinstance(value, int | float):
-        return "a number"
-    if isinstance(value, str):
-        return "a string"
-    if isinstance(value, list):
-        return "an array"
-    if isinstance(value, dict):
-        return "an object"
-    return type(value).__name__
 
 
 def environment_from_obj(
@@ -114,18 +102,18 @@ def environment_from_obj(
     for key, entry in obj.items():
         if not isinstance(key, str) or POINT_NAME.fullmatch(key) is None:
             raise EnvironmentFileError(
-                f"{source}: invalid point name {key!r} (letters, digits, '_' and '-', starting "
-                "with a letter or '_')"
+                f"{source}: invalid point name {clip_repr(key)} (letters, digits, '_' and '-', "
+                "starting with a letter or '_')"
             )
-        where = f"{source}: entry {key!r}"
+        where = f"{source}: entry {clip_repr(key)}"
         if key == EFFECTOR:
             raise EnvironmentFileError(f"{where}: the robot's point is not part of its environment")
         if isinstance(entry, dict):
             unknown = sorted(str(k) for k in entry if k not in _ENTRY_KEYS)
             if unknown:
                 raise EnvironmentFileError(
-                    f"{where}: unknown key(s) {unknown}; an entry holds 'position' and at most "
-                    "one of 'yaw' and 'quaternion'"
+                    f"{where}: unknown key(s) {clip_repr(unknown)}; an entry holds 'position' and "
+                    "at most one of 'yaw' and 'quaternion'"
                 )
             if "position" not in entry:
                 raise EnvironmentFileError(f"{where}: missing 'position'")
@@ -138,7 +126,8 @@ def environment_from_obj(
                 yaw = entry["yaw"]
                 if not _is_number(yaw) or not _is_finite(yaw):
                     raise EnvironmentFileError(
-                        f"{where}: yaw is {_kind(yaw)} {yaw!r}, expected a finite number [rad]"
+                        f"{where}: yaw is {_kind(yaw)} {clip_repr(yaw)}, expected a finite "
+                        "number [rad]"
                     )
                 orientations[key] = np.array(float(yaw))
             elif "quaternion" in entry:
@@ -188,76 +177,42 @@ def environment_from_json(
 
     Raises:
         EnvironmentFileError: too large, not UTF-8, not JSON (with line and column), nested
-            too deeply, or not a valid environment.
+            too deeply, duplicate keys, a lone surrogate escape, or not a valid environment.
     """
-    obj = load_json(data, source, max_bytes=max_bytes)
+    # NaN and Infinity literals parse here so that environment_from_obj names the entry.
+    obj = safe_json.load_json(
+        data, source, max_bytes=max_bytes, error=EnvironmentFileError, allow_nan=True
+    )
     return environment_from_obj(obj, source, allow_empty=allow_empty)
 
 
 def load_json(
-    data: bytes | str,
+    data: bytes | bytearray | memoryview | str,
     source: str,
     *,
     max_bytes: int,
-    error: type[LearnerError] = EnvironmentFileError,
+    error: ErrorFactory = EnvironmentFileError,
+    allow_nan: bool = True,
 ) -> object:
-    """Parse a JSON payload defensively; every failure is one ``error`` naming ``source``.
+    """:func:`learner.safe_json.load_json`, with this module's error and NaN policy as defaults.
 
-    Rejects payloads larger than ``max_bytes`` before parsing, bytes that are not UTF-8 (a
-    byte-order mark is allowed), invalid JSON (with line, column and character offset),
-    duplicate keys in an object, nesting deeper than Python's recursion limit, and integers
-    with more digits than Python converts. ``NaN`` and ``Infinity`` literals parse as floats:
-    callers check finiteness where they can name the offending item.
+    Kept where it was first defined; new code should call :mod:`learner.safe_json` directly.
 
     Args:
         data: UTF-8 JSON bytes or text.
         source: names the input in messages (a path, a Zenoh key).
         max_bytes: the size cap [bytes].
-        error: the exception class to raise (e.g. TubeError for a tube).
+        error: makes the exception from a message (default EnvironmentFileError).
+        allow_nan: let ``NaN`` and ``Infinity`` parse as floats (the environment reader
+            reports them with the entry at fault).
 
     Returns:
         The parsed value.
+
+    Raises:
+        Exception: ``error(message)``; see :func:`learner.safe_json.load_json`.
     """
-    if not isinstance(data, bytes | bytearray | memoryview | str):
-        raise error(f"{source}: expected JSON bytes or str, got {type(data).__name__}")
-    size = len(data.encode("utf-8", "surrogatepass")) if isinstance(data, str) else len(data)
-    if size > max_bytes:
-        raise error(f"{source}: {size} bytes is more than the limit of {max_bytes} bytes")
-    if isinstance(data, str):
-        text = data
-    else:
-        try:
-            text = bytes(data).decode("utf-8-sig")
-        except UnicodeDecodeError as exc:
-            raise error(f"{source}: not UTF-8 (byte {exc.start}: {exc.reason})") from exc
-    try:
-        return json.loads(text, object_pairs_hook=_no_duplicates)
-    except json.JSONDecodeError as exc:
-        raise error(
-            f"{source}: invalid JSON at line {exc.lineno}, column {exc.colno} (character "
-            f"{exc.pos}): {exc.msg}"
-        ) from exc
-    except _DuplicateKey as exc:
-        raise error(f"{source}: duplicate key {exc.key!r} in a JSON object") from exc
-    except RecursionError as exc:
-        raise error(f"{source}: JSON nested too deeply") from exc
-    except ValueError as exc:  # e.g. an integer with more digits than Python converts
-        raise error(f"{source}: invalid JSON: {exc}") from exc
-
-
-class _DuplicateKey(ValueError):
-    def __init__(self, key: str) -> None:
-        self.key = key
-        super().__init__(key)
-
-
-def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for key, value in pairs:
-        if key in out:
-            raise _DuplicateKey(key)
-        out[key] = value
-    return out
+    return safe_json.load_json(data, source, max_bytes=max_bytes, error=error, allow_nan=allow_nan)
 
 
 def read_environment(

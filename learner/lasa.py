@@ -7,6 +7,8 @@ demonstrations; each is a struct with ``pos`` (2 x n positions), ``t`` (1 x n ti
 always 0); :func:`import_lasa` writes them as demonstration CSV files, one set per shape.
 
 This module does not know where the dataset lives: callers pass the paths of their copy.
+Files larger than :data:`DEFAULT_MAX_BYTES` (or ``max_bytes``) are rejected before they are
+read; positions and times must be real numbers (a complex array is rejected, not cast).
 """
 
 from __future__ import annotations
@@ -22,15 +24,19 @@ import scipy.io
 from learner.demo_files import write_demonstration
 from learner.demonstration import EFFECTOR, Demonstration, FloatArray
 from learner.errors import DatasetError
+from learner.safe_json import clip_repr, float_array
+
+DEFAULT_MAX_BYTES = 64 * 1024 * 1024
+"""Largest ``.mat`` file read by default [bytes]: 64 MiB (the dataset's files are about 0.4 MiB)."""
 
 
 def _positive_dt(value: Any) -> float | None:
     """A LASA ``dt`` as a positive finite float, or None when it is not one."""
     try:
-        arr = np.asarray(value, dtype=np.float64)
+        arr = np.asarray(value)
     except (TypeError, ValueError):
         return None
-    if arr.size != 1:
+    if arr.size != 1 or arr.dtype.kind not in "iuf":  # complex, boolean, text: not a dt
         return None
     dt = float(arr.reshape(()))
     return dt if math.isfinite(dt) and dt > 0 else None
@@ -40,9 +46,14 @@ def _times(where: str, demo: dict[str, Any], n: int, file_dt: float | None) -> F
     """The demonstration's sample times, or times rebuilt from dt when they are unusable."""
     t: FloatArray | None = None
     if "t" in demo:
+        raw = demo["t"]
+        if isinstance(raw, complex | np.complexfloating) or (
+            isinstance(raw, np.ndarray) and raw.dtype.kind == "c"
+        ):
+            raise DatasetError(f"{where}.t: expected real times [s], got complex values")
         try:
-            t = np.asarray(demo["t"], dtype=np.float64).reshape(-1)
-        except (TypeError, ValueError):
+            t = float_array(raw, "", DatasetError).reshape(-1)
+        except DatasetError:
             t = None
     if t is not None and t.shape == (n,) and np.all(np.isfinite(t)) and np.all(np.diff(t) > 0.0):
         return np.ascontiguousarray(t)
@@ -58,7 +69,7 @@ def _times(where: str, demo: dict[str, Any], n: int, file_dt: float | None) -> F
     return start + dt * np.arange(n, dtype=np.float64)
 
 
-def read_lasa(path: str | Path) -> list[Demonstration]:
+def read_lasa(path: str | Path, *, max_bytes: int = DEFAULT_MAX_BYTES) -> list[Demonstration]:
     """Read the demonstrations of one LASA ``.mat`` file.
 
     Each demonstration becomes ``Demonstration(name=f"{label}_{k}", label=label, ...)`` with
@@ -73,27 +84,37 @@ def read_lasa(path: str | Path) -> list[Demonstration]:
 
     Args:
         path: a LASA ``.mat`` file.
+        max_bytes: larger files are rejected without being read [bytes].
 
     Returns:
         The demonstrations in file order.
 
     Raises:
-        DatasetError: the file cannot be read as MATLAB data, or a field is missing or
-            malformed; the message names the file and the field (e.g. ``demos[3].pos``).
+        DatasetError: the file cannot be read as MATLAB data, is larger than ``max_bytes``,
+            or a field is missing or malformed (complex positions or times included); the
+            message names the file and the field (e.g. ``demos[3].pos``).
     """
     p = Path(path)
     label = p.stem
     if not p.is_file():
         raise DatasetError(f"{path}: no such file")
     try:
+        size = p.stat().st_size
+        if size > max_bytes:
+            raise DatasetError(f"{path}: {size} bytes is more than the limit of {max_bytes} bytes")
         mat = scipy.io.loadmat(p, simplify_cells=True)
     except OSError as exc:
         raise DatasetError(f"{path}: cannot read the file: {exc.strerror or exc}") from exc
+    except DatasetError:
+        raise
     except Exception as exc:  # scipy raises ValueError, MatReadError, TypeError, ... on junk
-        raise DatasetError(f"{path}: not a MATLAB .mat file ({exc})") from exc
+        reason = str(exc)
+        if len(reason) > 200:
+            reason = reason[:200] + "..."
+        raise DatasetError(f"{path}: not a MATLAB .mat file ({reason})") from exc
     if "demos" not in mat:
         fields = sorted(k for k in mat if not k.startswith("__"))
-        raise DatasetError(f"{path}: no field 'demos' (fields: {fields})")
+        raise DatasetError(f"{path}: no field 'demos' (fields: {clip_repr(fields)})")
     demos = mat["demos"]
     if isinstance(demos, dict):  # a 1 x 1 cell array is simplified to its single struct
         demos = [demos]
@@ -108,11 +129,8 @@ def read_lasa(path: str | Path) -> list[Demonstration]:
         if not isinstance(demo, dict):
             raise DatasetError(f"{where}: expected a struct with fields 'pos' and 't'")
         if "pos" not in demo:
-            raise DatasetError(f"{where}.pos: missing (fields: {sorted(demo)})")
-        try:
-            pos = np.asarray(demo["pos"], dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise DatasetError(f"{where}.pos: not an array of numbers ({exc})") from exc
+            raise DatasetError(f"{where}.pos: missing (fields: {clip_repr(sorted(demo))})")
+        pos = float_array(demo["pos"], f"{where}.pos", DatasetError)
         if pos.ndim != 2 or pos.shape[0] != 2 or pos.shape[1] < 2:
             raise DatasetError(
                 f"{where}.pos: shape {pos.shape}, expected (2, n) with n >= 2 samples"
@@ -134,7 +152,9 @@ def read_lasa(path: str | Path) -> list[Demonstration]:
     return out
 
 
-def import_lasa(files: Sequence[str | Path], out_dir: str | Path) -> list[Path]:
+def import_lasa(
+    files: Sequence[str | Path], out_dir: str | Path, *, max_bytes: int = DEFAULT_MAX_BYTES
+) -> list[Path]:
     """Convert LASA ``.mat`` files to demonstration CSV sets.
 
     Every file is read before anything is written, so a bad file leaves ``out_dir``
@@ -145,6 +165,7 @@ def import_lasa(files: Sequence[str | Path], out_dir: str | Path) -> list[Path]:
     Args:
         files: LASA ``.mat`` files, at most one per label (file stem).
         out_dir: the demonstration folder ``DEMOS/``.
+        max_bytes: the size cap of each ``.mat`` file [bytes] (see :func:`read_lasa`).
 
     Returns:
         The written CSV paths, in the order of ``files`` then demonstrations.
@@ -162,7 +183,7 @@ def import_lasa(files: Sequence[str | Path], out_dir: str | Path) -> list[Path]:
             raise DatasetError(
                 f"{f}: label {label!r} is already taken by {origin[label]}; one file per label"
             )
-        sets[label] = read_lasa(f)
+        sets[label] = read_lasa(f, max_bytes=max_bytes)
         origin[label] = str(f)
     root = Path(out_dir)
     written = []
@@ -174,4 +195,4 @@ def import_lasa(files: Sequence[str | Path], out_dir: str | Path) -> list[Path]:
     return written
 
 
-__all__ = ["import_lasa", "read_lasa"]
+__all__ = ["DEFAULT_MAX_BYTES", "import_lasa", "read_lasa"]

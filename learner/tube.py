@@ -36,8 +36,9 @@ from numpy.typing import NDArray
 
 from learner.atomic import atomic_write
 from learner.demonstration import Environment, FloatArray
-from learner.environment_file import environment_from_obj, environment_to_obj, load_json
+from learner.environment_file import environment_from_obj, environment_to_obj
 from learner.errors import EnvironmentFileError, LearnerError, TubeError
+from learner.safe_json import clip_repr, finite_float, float_array, load_json
 
 SCHEMA = "pft.tube/1"
 """The value of the ``schema`` member of every tube this module writes and reads."""
@@ -48,6 +49,12 @@ DEFAULT_MAX_BYTES = 64 * 1024 * 1024
 
 SYMMETRY_RTOL = 1e-9
 """Relative tolerance of the symmetry check: ``max|C - C^T| <= SYMMETRY_RTOL * max|C|``."""
+
+MIN_EIGENVALUE_RATIO = 1e-12
+"""Conditioning floor of a tube covariance: its smallest eigenvalue must be > 0 and more than
+``MIN_EIGENVALUE_RATIO`` times its largest (condition number below 10^12). A Cholesky
+factorisation alone is not enough: it succeeds on the singular ``[[2, 2], [2, 2]]``
+(eigenvalues 0 and 4) through rounding, and the executor inverts these matrices."""
 
 UNIT_QUATERNION_TOL = 1e-6
 """Largest accepted ``| |q| - 1 |`` of the quaternions of an orientation tube."""
@@ -113,7 +120,11 @@ def regularize_covariances(cov: FloatArray, floor: float) -> FloatArray:
 
 
 def check_covariances(cov: NDArray[np.float64], name: str) -> None:
-    """Check a stack of covariances: finite, symmetric and positive definite.
+    """Check a stack of covariances: finite, symmetric, positive definite and well conditioned.
+
+    A matrix passes when it is finite, ``max|C - C^T| <= SYMMETRY_RTOL * max|C|``, and its
+    eigenvalues ``w_min <= ... <= w_max`` (of its lower triangle) satisfy ``w_min > 0`` and
+    ``w_min > MIN_EIGENVALUE_RATIO * w_max``.
 
     Args:
         cov: covariances, shape (N, k, k).
@@ -121,14 +132,16 @@ def check_covariances(cov: NDArray[np.float64], name: str) -> None:
 
     Raises:
         TubeError: naming ``name[step]`` and what is wrong, e.g.
-            ``covariance[17] is not positive definite (eigenvalues [...])``.
+            ``covariance[17] is not positive definite (eigenvalues [...])`` or
+            ``covariance[3] is nearly singular: ...``.
     """
     finite = np.isfinite(cov).all(axis=(1, 2))
     if not finite.all():
         k = int(np.flatnonzero(~finite)[0])
-        raise TubeError(f"{name}[{k}] holds non-finite values {cov[k].tolist()}")
-    asym = np.abs(cov - np.swapaxes(cov, 1, 2)).max(axis=(1, 2))
-    scale = np.abs(cov).max(axis=(1, 2))
+        raise TubeError(f"{name}[{k}] holds non-finite values {clip_repr(cov[k].tolist())}")
+    with np.errstate(over="ignore"):  # 1e308 - (-1e308) is inf: asymmetric, as it should be
+        asym = np.abs(cov - np.swapaxes(cov, 1, 2)).max(axis=(1, 2), initial=0.0)
+    scale = np.abs(cov).max(axis=(1, 2), initial=0.0)
     bad = np.flatnonzero(asym > SYMMETRY_RTOL * scale)
     if bad.size:
         k = int(bad[0])
@@ -136,20 +149,25 @@ def check_covariances(cov: NDArray[np.float64], name: str) -> None:
             f"{name}[{k}] is not symmetric: max |C - C^T| = {asym[k]:.3g} exceeds "
             f"{SYMMETRY_RTOL:g} x max |C| = {scale[k]:.3g}"
         )
-    try:
-        np.linalg.cholesky(cov)
+    if cov.shape[0] == 0 or cov.shape[-1] == 0:
         return
-    except np.linalg.LinAlgError:
-        pass
-    for k in range(cov.shape[0]):
-        try:
-            np.linalg.cholesky(cov[k])
-        except np.linalg.LinAlgError:
-            eig = np.linalg.eigvalsh(cov[k])
-            raise TubeError(
-                f"{name}[{k}] is not positive definite (eigenvalues "
-                f"{np.array2string(eig, precision=6, separator=', ')})"
-            ) from None
+    # ascending, shape (N, k); from the lower triangle (symmetric to SYMMETRY_RTOL, checked above)
+    eig = np.linalg.eigvalsh(cov)
+    low, high = eig[:, 0], eig[:, -1]
+    indefinite = np.flatnonzero(~(low > 0.0))
+    if indefinite.size:
+        k = int(indefinite[0])
+        raise TubeError(
+            f"{name}[{k}] is not positive definite (eigenvalues "
+            f"{np.array2string(eig[k], precision=6, separator=', ')})"
+        )
+    singular = np.flatnonzero(~(low > MIN_EIGENVALUE_RATIO * high))
+    if singular.size:
+        k = int(singular[0])
+        raise TubeError(
+            f"{name}[{k}] is nearly singular: its smallest eigenvalue {low[k]:.3g} is not above "
+            f"{MIN_EIGENVALUE_RATIO:g} x its largest {high[k]:.3g}"
+        )
 
 
 # --------------------------------------------------------------------------------------------
@@ -230,29 +248,31 @@ class Tube:
     def __post_init__(self) -> None:
         put = functools.partial(object.__setattr__, self)
         if not isinstance(self.label, str) or not self.label:
-            raise TubeError(f"label must be a non-empty string, got {self.label!r}")
+            raise TubeError(f"label must be a non-empty string, got {clip_repr(self.label)}")
         if not isinstance(self.frame, str) or not self.frame:
-            raise TubeError(f"frame must be a non-empty string, got {self.frame!r}")
+            raise TubeError(f"frame must be a non-empty string, got {clip_repr(self.frame)}")
         if not isinstance(self.dt, int | float | np.floating) or isinstance(self.dt, bool):
-            raise TubeError(f"dt must be a number of seconds, got {self.dt!r}")
-        if not (math.isfinite(self.dt) and self.dt > 0):
-            raise TubeError(f"dt must be finite and > 0 [s], got {self.dt!r}")
-        put("dt", float(self.dt))
+            raise TubeError(f"dt must be a number of seconds, got {clip_repr(self.dt)}")
+        dt = finite_float(self.dt, "", lambda reason: TubeError(f"dt must be finite: {reason}"))
+        if not dt > 0:
+            raise TubeError(f"dt must be finite and > 0 [s], got {clip_repr(self.dt)}")
+        put("dt", dt)
         if not _is_int(self.n_demonstrations) or self.n_demonstrations < 1:
             raise TubeError(
-                f"n_demonstrations must be an integer >= 1, got {self.n_demonstrations!r}"
+                f"n_demonstrations must be an integer >= 1, got {clip_repr(self.n_demonstrations)}"
             )
         put("n_demonstrations", int(self.n_demonstrations))
         if not isinstance(self.created, str) or _CREATED.fullmatch(self.created) is None:
             raise TubeError(
-                f"created must be ISO 8601 UTC like 2025-01-31T12:00:00.000Z, got {self.created!r}"
+                "created must be ISO 8601 UTC like 2025-01-31T12:00:00.000Z, got "
+                f"{clip_repr(self.created)}"
             )
         try:
             datetime.fromisoformat(self.created)
         except ValueError as exc:
             raise TubeError(f"created {self.created!r} is not a valid date and time") from exc
 
-        mean = np.array(self.mean, dtype=np.float64)
+        mean = float_array(self.mean, "mean", TubeError)
         if mean.ndim != 2 or mean.shape[1] not in (2, 3) or mean.shape[0] < 2:
             raise TubeError(
                 f"mean has shape {mean.shape}, expected (N, d) with N >= 2 and d in {{2, 3}}"
@@ -261,18 +281,21 @@ class Tube:
         finite = np.isfinite(mean).all(axis=1)
         if not finite.all():
             k = int(np.flatnonzero(~finite)[0])
-            raise TubeError(f"mean[{k}] holds non-finite values {mean[k].tolist()}")
-        cov = np.array(self.covariance, dtype=np.float64)
+            raise TubeError(f"mean[{k}] holds non-finite values {clip_repr(mean[k].tolist())}")
+        cov = float_array(self.covariance, "covariance", TubeError)
         if cov.shape != (n, d, d):
             raise TubeError(f"covariance has shape {cov.shape}, expected ({n}, {d}, {d})")
         check_covariances(cov, "covariance")
-        contact = np.array(self.contact)
+        try:
+            contact = np.array(self.contact)
+        except (TypeError, ValueError) as exc:
+            raise TubeError(f"contact must be an array of 0 and 1 ({exc})") from exc
         if contact.shape != (n,):
             raise TubeError(f"contact has shape {contact.shape}, expected ({n},)")
         off = np.flatnonzero((contact != 0) & (contact != 1))
         if off.size:
             k = int(off[0])
-            raise TubeError(f"contact[{k}] is {contact[k].item()!r}, expected 0 or 1")
+            raise TubeError(f"contact[{k}] is {clip_repr(contact[k].item())}, expected 0 or 1")
         put("mean", _read_only(mean))
         put("covariance", _read_only(cov))
         put("contact", _read_only(contact.astype(np.int8)))
@@ -280,15 +303,18 @@ class Tube:
         keys = list(self.key_steps)
         for i, k in enumerate(keys):
             if not _is_int(k):
-                raise TubeError(f"key_steps[{i}] is {k!r}, expected an integer step index")
+                raise TubeError(f"key_steps[{i}] is {clip_repr(k)}, expected an integer step index")
         keys = [int(k) for k in keys]
         if len(keys) < 2 or keys[0] != 0 or keys[-1] != n - 1:
-            raise TubeError(f"key_steps {keys} must start at 0 and end at the last step {n - 1}")
+            raise TubeError(
+                f"key_steps {clip_repr(keys)} must start at 0 and end at the last step {n - 1}"
+            )
         for i in range(1, len(keys)):
             if keys[i] <= keys[i - 1]:
                 raise TubeError(
-                    f"key_steps[{i}] = {keys[i]} does not come after key_steps[{i - 1}] = "
-                    f"{keys[i - 1]}; key steps must be strictly increasing"
+                    f"key_steps[{i}] = {clip_repr(keys[i])} does not come after "
+                    f"key_steps[{i - 1}] = {clip_repr(keys[i - 1])}; key steps must be strictly "
+                    "increasing"
                 )
         put("key_steps", keys)
 
@@ -358,47 +384,49 @@ def _check_variable(var: Any, where: str, n_keys: int, d: int, env: Environment)
     if not isinstance(var, dict):
         raise TubeError(f"{where} must be an object, got {type(var).__name__}")
     missing = [k for k in _VARIABLE_KEYS if k not in var]
-    extra = sorted(set(var) - set(_VARIABLE_KEYS))
+    extra = sorted(str(k) for k in set(var) - set(_VARIABLE_KEYS))
     if missing or extra:
         raise TubeError(
             f"{where} must have exactly the keys {list(_VARIABLE_KEYS)}; missing {missing}, "
-            f"unknown {extra}"
+            f"unknown {clip_repr(extra)}"
         )
     kind, quantity = var["kind"], var["quantity"]
-    if kind not in VARIABLE_KINDS:
-        raise TubeError(f"{where}.kind is {kind!r}, expected one of {list(VARIABLE_KINDS)}")
-    if quantity not in VARIABLE_QUANTITIES:
+    if not isinstance(kind, str) or kind not in VARIABLE_KINDS:
         raise TubeError(
-            f"{where}.quantity is {quantity!r}, expected one of {list(VARIABLE_QUANTITIES)}"
+            f"{where}.kind is {clip_repr(kind)}, expected one of {list(VARIABLE_KINDS)}"
+        )
+    if not isinstance(quantity, str) or quantity not in VARIABLE_QUANTITIES:
+        raise TubeError(
+            f"{where}.quantity is {clip_repr(quantity)}, expected one of "
+            f"{list(VARIABLE_QUANTITIES)}"
         )
     key = var["key"]
     if not _is_int(key) or not 0 <= key < n_keys:
-        raise TubeError(f"{where}.key is {key!r}, expected a key-time index in [0, {n_keys - 1}]")
+        raise TubeError(
+            f"{where}.key is {clip_repr(key)}, expected a key-time index in [0, {n_keys - 1}]"
+        )
     var["key"] = int(key)
     ref = var["ref_key"]
     if kind == "relmot":
         if not _is_int(ref) or not 0 <= ref < n_keys or ref == key:
             raise TubeError(
-                f"{where}.ref_key is {ref!r}, expected a key-time index in [0, {n_keys - 1}] "
-                f"other than key {key}"
+                f"{where}.ref_key is {clip_repr(ref)}, expected a key-time index in "
+                f"[0, {n_keys - 1}] other than key {key}"
             )
         var["ref_key"] = int(ref)
     elif ref is not None:
-        raise TubeError(f"{where}.ref_key is {ref!r}, expected null for a {kind} variable")
+        raise TubeError(f"{where}.ref_key is {clip_repr(ref)}, expected null for a {kind} variable")
     obj = var["object"]
     if kind == "relobj":
-        if obj not in env.positions:
+        if not isinstance(obj, str) or obj not in env.positions:
             raise TubeError(
-                f"{where}.object is {obj!r}, expected a point of the environment "
-                f"{sorted(env.positions)}"
+                f"{where}.object is {clip_repr(obj)}, expected a point of the environment "
+                f"{clip_repr(sorted(env.positions))}"
             )
     elif obj is not None:
-        raise TubeError(f"{where}.object is {obj!r}, expected null for a {kind} variable")
-    try:
-        mean = np.array(var["mean"], dtype=np.float64)
-        cov = np.array(var["covariance"], dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise TubeError(f"{where}: mean and covariance must be arrays of numbers ({exc})") from exc
+        raise TubeError(f"{where}.object is {clip_repr(obj)}, expected null for a {kind} variable")
+    mean = float_array(var["mean"], f"{where}.mean", TubeError)
+    cov = float_array(var["covariance"], f"{where}.covariance", TubeError)
     m = mean.shape[0] if mean.ndim == 1 else -1
     if mean.ndim != 1 or not 1 <= m <= 4 or (quantity == "position" and m != d):
         size = f"{d}" if quantity == "position" else "1 to 4"
@@ -408,8 +436,10 @@ def _check_variable(var: Any, where: str, n_keys: int, d: int, env: Environment)
     if not (np.all(np.isfinite(mean)) and np.all(np.isfinite(cov))):
         raise TubeError(f"{where} holds non-finite values")
     scale = float(np.abs(cov).max())
-    if float(np.abs(cov - cov.T).max()) > SYMMETRY_RTOL * scale:
-        raise TubeError(f"{where}.covariance is not symmetric: {cov.tolist()}")
+    with np.errstate(over="ignore"):  # an overflow to inf reads as asymmetric
+        asym = float(np.abs(cov - cov.T).max())
+    if asym > SYMMETRY_RTOL * scale:
+        raise TubeError(f"{where}.covariance is not symmetric: {clip_repr(cov.tolist())}")
     eig = np.linalg.eigvalsh(cov)
     if eig[0] < -SYMMETRY_RTOL * float(np.abs(eig).max()):
         raise TubeError(
@@ -426,19 +456,14 @@ def _check_orientation(ori: Any, n: int) -> None:
     if set(ori) != {"kind", "mean", "covariance"}:
         raise TubeError(
             f"orientation must have exactly the keys ['kind', 'mean', 'covariance'], got "
-            f"{sorted(ori)}"
+            f"{clip_repr(sorted(str(key) for key in ori))}"
         )
     kind = ori["kind"]
-    if kind not in _ORIENTATION_SHAPES:
-        raise TubeError(f"orientation.kind is {kind!r}, expected 'yaw' or 'quaternion'")
+    if not isinstance(kind, str) or kind not in _ORIENTATION_SHAPES:
+        raise TubeError(f"orientation.kind is {clip_repr(kind)}, expected 'yaw' or 'quaternion'")
     m, k = _ORIENTATION_SHAPES[kind]
-    try:
-        mean = np.array(ori["mean"], dtype=np.float64)
-        cov = np.array(ori["covariance"], dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise TubeError(
-            f"orientation: mean and covariance must be arrays of numbers ({exc})"
-        ) from exc
+    mean = float_array(ori["mean"], "orientation.mean", TubeError)
+    cov = float_array(ori["covariance"], "orientation.covariance", TubeError)
     if mean.shape != (n, m):
         raise TubeError(f"orientation.mean has shape {mean.shape}, expected ({n}, {m}) for {kind}")
     if cov.shape != (n, k, k):
@@ -448,14 +473,18 @@ def _check_orientation(ori: Any, n: int) -> None:
     finite = np.isfinite(mean).all(axis=1)
     if not finite.all():
         s = int(np.flatnonzero(~finite)[0])
-        raise TubeError(f"orientation.mean[{s}] holds non-finite values {mean[s].tolist()}")
+        raise TubeError(
+            f"orientation.mean[{s}] holds non-finite values {clip_repr(mean[s].tolist())}"
+        )
     if kind == "quaternion":
-        off = np.flatnonzero(np.abs(np.linalg.norm(mean, axis=1) - 1.0) > UNIT_QUATERNION_TOL)
+        with np.errstate(over="ignore"):  # |q| of [1e300, 0, 0, 0] overflows: not unit
+            norms = np.linalg.norm(mean, axis=1)
+        off = np.flatnonzero(np.abs(norms - 1.0) > UNIT_QUATERNION_TOL)
         if off.size:
             s = int(off[0])
             raise TubeError(
                 f"orientation.mean[{s}] = {mean[s].tolist()} is not a unit quaternion "
-                f"(norm {np.linalg.norm(mean[s]):.9g})"
+                f"(norm {norms[s]:.9g})"
             )
     check_covariances(cov, "orientation.covariance")
     ori["mean"] = mean.tolist()
@@ -662,7 +691,8 @@ def tube_from_obj(obj: object, source: str = "<tube>") -> Tube:
         raise TubeError(f"{source}: not a pft tube: no 'schema' member (expected {SCHEMA!r})")
     if obj["schema"] != SCHEMA:
         raise TubeError(
-            f"{source}: unknown tube schema {obj['schema']!r}; this reader understands {SCHEMA!r}"
+            f"{source}: unknown tube schema {clip_repr(obj['schema'])}; this reader understands "
+            f"{SCHEMA!r}"
         )
     _schema_error(obj, source)
     _check_rows(obj, source)
@@ -672,8 +702,8 @@ def tube_from_obj(obj: object, source: str = "<tube>") -> Tube:
             label=obj["label"],
             dt=obj["dt"],
             frame=obj["frame"],
-            mean=np.array(obj["mean"], dtype=np.float64),
-            covariance=np.array(obj["covariance"], dtype=np.float64),
+            mean=float_array(obj["mean"], "mean", TubeError),
+            covariance=float_array(obj["covariance"], "covariance", TubeError),
             contact=np.array(obj["contact"], dtype=np.int8),
             key_steps=obj["key_steps"],
             variables=obj["variables"],
@@ -700,12 +730,16 @@ def tube_from_json(
         The tube.
 
     Raises:
-        TubeError: too large, not UTF-8, not JSON (line, column), nested too deeply, an
-            unknown schema version, a schema violation (JSON path), inconsistent shapes,
-            non-finite numbers, a non-symmetric or non-positive-definite covariance (step
-            index), bad key steps, dt <= 0.
+        TubeError: too large, not UTF-8, not JSON (line, column), nested too deeply,
+            duplicate keys, a lone surrogate escape, an unknown schema version, a schema
+            violation (JSON path), inconsistent shapes, non-finite numbers (NaN, Infinity,
+            ``1e400``, an integer beyond a double), a covariance that is not symmetric,
+            positive definite and well conditioned (step index, see
+            :func:`check_covariances`), bad key steps, dt <= 0.
     """
-    return tube_from_obj(load_json(data, source, max_bytes=max_bytes, error=TubeError), source)
+    # NaN and Infinity literals parse here so that the checks name the step at fault.
+    obj = load_json(data, source, max_bytes=max_bytes, error=TubeError, allow_nan=True)
+    return tube_from_obj(obj, source)
 
 
 def write_tube(path: str | Path, tube: Tube) -> None:
@@ -736,6 +770,7 @@ def read_tube(path: str | Path, *, max_bytes: int = DEFAULT_MAX_BYTES) -> Tube:
 
 __all__ = [
     "DEFAULT_MAX_BYTES",
+    "MIN_EIGENVALUE_RATIO",
     "SCHEMA",
     "Tube",
     "check_covariances",
