@@ -1,0 +1,1 @@
+"""Subcommands of ``pft`` that belong to the executor (see :mod:`learner.cli`)."""

@@ -1,0 +1,188 @@
+import numpy as np
+import pytest
+
+from learner import sim3d
+from learner.demo_files import check_demonstration, read_demo_set
+from learner.errors import LearnerError
+from learner.keytimes import key_times
+from learner.pft import learn_pft
+from robot_models import Kinematics, load, solve_positions
+
+
+@pytest.fixture(scope="module")
+def demos():
+    return sim3d.generate(5, seed=0)
+
+
+@pytest.fixture(scope="module")
+def scenes():
+    rng = np.random.default_rng(42)
+    return [sim3d.random_environment(rng) for _ in range(8)]
+
+
+def reach_limb1(robot, kin, target):
+    """Independent check: Pinocchio IK of the tool alone, chassis fixed, from manipulate."""
+    q0 = robot.configurations["manipulate"]
+    result = solve_positions(kin, {robot.tool_frame: target}, q0, move_base=False, tol=1e-4)
+    return result
+
+
+def test_scenes_are_placed_as_documented(scenes):
+    scene = sim3d.scene_for("athlete")
+    reach = sim3d.reach_for("athlete")
+    for env in scenes:
+        box, platform = env.positions["box"], env.positions["platform"]
+        assert box.shape == (3,) and platform.shape == (3,)
+        assert box[2] == scene.box_height  # the grasp point is the top of a box on the ground
+        assert platform[2] == scene.platform_height
+        apart = np.linalg.norm(platform[:2] - box[:2])
+        assert scene.separation[0] <= apart <= scene.separation[1]
+        heading = np.arctan2(*(platform[1::-1] - box[1::-1]))
+        assert abs(heading - np.pi / 2) <= scene.heading[1] + 1e-12
+        for p in (box, platform):
+            r = np.linalg.norm(p[:2] - reach.shoulder[:2])
+            assert scene.radial[0] <= r <= scene.radial[1]
+            wheels = reach.wheels[:, :2]
+            assert np.min(np.linalg.norm(wheels - p[:2], axis=1)) >= scene.wheel_clearance
+
+
+def test_scenes_are_within_reach_of_limb_1(scenes):
+    robot = load("athlete")
+    kin = Kinematics(robot)
+    scene = sim3d.scene_for("athlete")
+    for env in scenes:
+        for point in sim3d.nominal_path(env, scene, sim3d.reach_for("athlete").home):
+            result = reach_limb1(robot, kin, point)
+            assert result.converged, (env.positions, point, result.error)
+            # only limb 1 moved: the stance legs and the chassis stay in manipulate
+            q0 = robot.configurations["manipulate"]
+            assert np.allclose(result.q[:7], q0[:7])
+            assert np.allclose(result.q[13:], q0[13:])
+        assert sim3d.in_reach(env)
+
+
+def test_a_point_out_of_reach_is_refused():
+    reach = sim3d.reach_for("athlete")
+    far = reach.shoulder + np.array([2.5, 0.0, -1.0])  # beyond the 1.82 m limb
+    assert not reach.reaches_path(far[None, :])
+    _, err = reach.solve(far)
+    assert err > 0.5
+
+
+def test_demonstrations_follow_the_csv_contract(demos, tmp_path):
+    assert [d.name for d in demos] == [f"box_to_platform_{k:03d}" for k in range(5)]
+    for d in demos:
+        check_demonstration(d, d.name)
+        assert d.label == "box_to_platform"
+        assert d.dim == 3
+        assert sorted(d.positions) == ["box", "effector", "platform"]
+        assert np.all(np.diff(d.t) > 0)
+    paths = sim3d.write_set(tmp_path, 5, seed=0)
+    header = paths[0].read_text().splitlines()[0]
+    assert header == (
+        "t,effector.x,effector.y,effector.z,box.x,box.y,box.z,"
+        "platform.x,platform.y,platform.z,contact"
+    )
+    back = read_demo_set(tmp_path / "box_to_platform")
+    for a, b in zip(demos, back, strict=True):
+        assert np.array_equal(a.t, b.t)
+        assert np.array_equal(a.effector, b.effector)
+        assert np.array_equal(a.contact, b.contact)
+
+
+def test_contact_structure_grasp_carry_release(demos):
+    scene = sim3d.scene_for("athlete")
+    for d in demos:
+        keys = key_times(d)
+        assert len(keys) == 4  # first sample, grasp, release, last sample
+        grasp, release = keys[1], keys[2]
+        c = d.contact
+        assert np.all(c[:grasp] == 0) and np.all(c[grasp:release] == 1)
+        assert np.all(c[release:] == 0)
+        box, eff = d.positions["box"], d.effector
+        platform = d.positions["platform"]
+        assert np.all(platform == platform[0])  # the platform never moves
+        assert np.all(box[:grasp] == box[0])  # the box waits on the ground
+        # grasp: the effector at the box's top centre (aiming error 4 mm + tremor 2 mm)
+        assert np.linalg.norm(eff[grasp] - box[0]) < 0.03
+        # carried: the box keeps its offset to the effector
+        offset = box[grasp:release] - eff[grasp:release]
+        assert np.allclose(offset, offset[0])
+        # released on the platform: bottom on its top, within the placement scatter
+        bottom = box[release] - np.array([0.0, 0.0, scene.box_height])
+        assert abs(bottom[2] - platform[0, 2]) < 0.02
+        assert np.linalg.norm(bottom[:2] - platform[0, :2]) < 0.08
+        assert np.all(box[release:] == box[release])
+        # the box is lifted over the platform's edge on the way
+        assert np.max(box[grasp:release, 2]) - scene.box_height > platform[0, 2] + 0.05
+
+
+def test_operator_speeds_are_feasible_for_athlete(demos):
+    for d in demos:
+        step = np.linalg.norm(np.diff(d.effector, axis=0), axis=1) / np.diff(d.t)
+        assert 0.12 < np.max(step) < 0.3  # peaks around 0.1-0.2 m/s
+        moving = step[step > 0.03]
+        assert 0.05 < np.mean(moving) < 0.12
+        assert 30.0 < d.t[-1] < 90.0
+        assert np.all(np.abs(np.diff(d.t) - 0.1) <= 0.0101)  # 10 Hz, 10 % jitter
+    # the operator hesitates before the grasp: a dwell of at least 5 samples at rest
+    for d in demos:
+        grasp = key_times(d)[1]
+        before = np.linalg.norm(np.diff(d.effector[grasp - 40 : grasp], axis=0), axis=1)
+        assert np.sum(before < 0.004) >= 5
+
+
+def test_generation_is_deterministic_and_bounded():
+    a = sim3d.generate(5, seed=7)
+    b = sim3d.generate(5, seed=7)
+    c = sim3d.generate(5, seed=8)
+    assert all(np.array_equal(x.effector, y.effector) for x, y in zip(a, b, strict=True))
+    assert not np.array_equal(a[0].effector, c[0].effector)
+    with pytest.raises(sim3d.Sim3dError, match=r"must be in \[5, 30\], got 4"):
+        sim3d.generate(4, seed=0)
+    with pytest.raises(sim3d.Sim3dError, match=r"must be in \[5, 30\], got 31"):
+        sim3d.generate(31, seed=0)
+    with pytest.raises(sim3d.UnknownScene, match="available: \\['athlete', 'panda'\\]"):
+        sim3d.scene_for("spot")
+    assert issubclass(sim3d.Sim3dError, LearnerError)
+
+
+def test_scene_without_its_points_is_rejected():
+    from learner.demonstration import Environment
+
+    rng = np.random.default_rng(0)
+    with pytest.raises(sim3d.Sim3dError, match="scene lacks 'platform'"):
+        sim3d.demonstrate(Environment(positions={"box": np.zeros(3)}), rng)
+    with pytest.raises(sim3d.Sim3dError, match=r"'box' has shape \(2,\), expected \(3,\)"):
+        sim3d.demonstrate(Environment(positions={"box": np.zeros(2), "platform": np.zeros(3)}), rng)
+
+
+def test_the_learner_makes_a_3d_tube_from_them(demos, scenes):
+    env = scenes[0]
+    tube = learn_pft(demos, env)
+    assert tube.dim == 3
+    assert len(tube.key_steps) == 4
+    found = {(v["kind"], v["key"], v["object"]) for v in tube.variables}
+    assert ("relobj", 1, "box") in found  # grasp at the box
+    assert ("relobj", 2, "platform") in found  # release on the platform
+    grasp = tube.key_steps[1]
+    assert np.linalg.norm(tube.mean[grasp] - env.positions["box"]) < 0.01
+    release = tube.key_steps[2]
+    place = env.positions["platform"] + sim3d.scene_for("athlete").place_offset
+    assert np.linalg.norm(tube.mean[release] - place) < 0.02
+    assert list(tube.contact[grasp : grasp + 3]) == [1, 1, 1]
+
+
+def test_panda_scene_is_the_task_scaled_to_the_arm():
+    rng = np.random.default_rng(3)
+    env = sim3d.random_environment(rng, robot="panda")
+    assert env.positions["box"][2] == pytest.approx(0.06)
+    robot = load("panda")
+    kin = Kinematics(robot)
+    q0 = robot.configurations[sim3d.scene_for("panda").configuration]
+    for point in (env.positions["box"], env.positions["platform"] + [0, 0, 0.06]):
+        result = solve_positions(kin, {robot.tool_frame: point}, q0, tol=1e-4)
+        assert result.converged
+    demos = sim3d.generate(5, seed=1, robot="panda")
+    assert all(len(key_times(d)) == 4 for d in demos)
+    assert all(np.max(np.abs(d.effector[:, :2])) < 1.0 for d in demos)
