@@ -397,7 +397,24 @@ def run_daemon(
         token = session.liveliness().declare_token(keys.alive("executor"))
         try:
             _query_tube(session, keys, core, settings.tube_query_timeout, tube_slot)
-            _loop(core, settings, flag, wake, state_slot, tube_slot, command_pub, status_pub)
+
+            def ask_for_tube() -> None:
+                # non-blocking: the reply lands in the tube slot like a published tube
+                session.get(
+                    keys.tube, handler=_reply_to(tube_slot), timeout=settings.tube_query_timeout
+                )
+
+            _loop(
+                core,
+                settings,
+                flag,
+                wake,
+                state_slot,
+                tube_slot,
+                command_pub,
+                status_pub,
+                ask_for_tube,
+            )
         finally:
             token.undeclare()
             for sub in subs:
@@ -417,6 +434,17 @@ def _query_tube(
             return
 
 
+def _reply_to(slot: Slot) -> Callable[[zenoh.Reply], None]:
+    """A ``get`` reply callback that stores a tube reply in ``slot`` (never blocks)."""
+
+    def on_reply(reply: zenoh.Reply) -> None:
+        sample = reply.ok
+        if sample is not None:
+            slot.on_sample(sample)
+
+    return on_reply
+
+
 def _loop(
     core: DaemonCore,
     settings: DaemonSettings,
@@ -426,11 +454,18 @@ def _loop(
     tube_slot: Slot,
     command_pub: zenoh.Publisher,
     status_pub: zenoh.Publisher,
+    ask_for_tube: Callable[[], None],
 ) -> None:
     next_idle = time.monotonic()
     next_brake = time.monotonic()
+    # A tube put before this session's subscription reached the router is lost to it: until a
+    # tube is in hand, ask the learner's queryable again every tube_query_timeout.
+    next_ask = time.monotonic() + settings.tube_query_timeout
     while not flag.is_set():
         wake.clear()
+        if core.tube is None and time.monotonic() >= next_ask:
+            ask_for_tube()
+            next_ask = time.monotonic() + settings.tube_query_timeout
         tube = tube_slot.take()
         if tube is not None:
             core.offer_tube(tube[0], "pft tube")
