@@ -34,6 +34,9 @@ def main(out_dir: Path) -> dict[str, Any]:
         harness.TABLE_HEADER,
         harness.table_rows(summary),
     )
+    print_table(
+        "by push kind", harness.TABLE_HEADER, harness.table_rows(harness.summarize(results, "kind"))
+    )
     met = harness.check_targets(summary)
     print_table(
         "targets",

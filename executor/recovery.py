@@ -295,6 +295,15 @@ class TrialResult:
         return self.box_state == "platform"
 
     @property
+    def reached_target(self) -> bool:
+        """True when the push threw the tool at least to its target distance.
+
+        A push that the executor absorbs stops short of it after
+        :attr:`RecoveryConfig.max_push_time`.
+        """
+        return self.kind is not None and self.peak_mahalanobis >= self.target
+
+    @property
     def recovered_in_time(self) -> bool:
         """True when recovered within :data:`RECOVERY_HORIZON` of the push's end."""
         return self.recovered and self.recovery_time <= RECOVERY_HORIZON
@@ -586,7 +595,8 @@ def summarize(results: Sequence[TrialResult], by: str = "size") -> dict[str, dic
 
     Returns:
         row -> {trials, recovered, recovered_within_2s (fractions), recovery_time_median,
-        recovery_time_max [s], peak_mahalanobis_min / median / max, max_limit_excess [rad],
+        recovery_time_max [s], reached_target (fraction of pushes that threw the tool to
+        their target distance), peak_mahalanobis_min / median / max, max_limit_excess [rad],
         max_wheel_drift [m], decelerating_ticks, unhandled_failures, box_on_platform
         (fraction), undisturbed_outside and outside_after_recovery (ticks)}.
     """
@@ -609,6 +619,9 @@ def summarize(results: Sequence[TrialResult], by: str = "size") -> dict[str, dic
             "recovered_within_2s": sum(r.recovered_in_time for r in rs) / n if n else math.nan,
             "recovery_time_median": med,
             "recovery_time_max": mx,
+            "reached_target": (
+                sum(r.reached_target for r in pushed) / len(pushed) if pushed else math.nan
+            ),
             "peak_mahalanobis_min": float(np.min(peaks)) if peaks else math.nan,
             "peak_mahalanobis_median": float(np.median(peaks)) if peaks else math.nan,
             "peak_mahalanobis_max": float(np.max(peaks)) if peaks else math.nan,
@@ -647,6 +660,7 @@ TABLE_HEADER: Final = (
     "<=2s",
     "t_rec med [s]",
     "t_rec max [s]",
+    "reached",
     "peak d min",
     "peak d med",
     "limit excess",
@@ -672,6 +686,9 @@ def table_rows(summary: dict[str, dict[str, Any]]) -> list[list[object]]:
                 f"{100 * s['recovered_within_2s']:.1f} %",
                 _num(s["recovery_time_median"]),
                 _num(s["recovery_time_max"]),
+                "-"
+                if not math.isfinite(s["reached_target"])
+                else f"{100 * s['reached_target']:.0f} %",
                 _num(s["peak_mahalanobis_min"]),
                 _num(s["peak_mahalanobis_median"]),
                 f"{s['max_limit_excess']:.2e}",
@@ -728,6 +745,9 @@ def report(
             "summary_by_kind": summarize(results, by="kind"),
             "targets": {k: TARGETS.get(k) for k in check_targets(summary)},
             "targets_met": check_targets(summary),
-            "trials": [asdict(r) | {"box_placed": r.box_placed} for r in results],
+            "trials": [
+                asdict(r) | {"box_placed": r.box_placed, "reached_target": r.reached_target}
+                for r in results
+            ],
         }
     )

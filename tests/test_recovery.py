@@ -71,6 +71,7 @@ def test_summary_counts_by_size_class():
     }
     rows = harness.table_rows(s)
     assert rows[2][:4] == ["large", 3, "66.7 %", "33.3 %"]
+    assert large["reached_target"] == 1.0  # targets 0 in these made-up results
     report = harness.report(harness.RecoveryConfig(trials=5), results, 1.0)
     text = json.dumps(report, allow_nan=False)  # NaN became null
     assert json.loads(text)["trials"][4]["recovery_time"] is None
@@ -168,6 +169,7 @@ def test_short_recovery_run_from_the_command_line(tmp_path, capsys):
         assert t["size"] == "large"
         assert t["exception"] is None
         assert t["peak_mahalanobis"] >= harness.SIZE_CLASSES["large"][0]
+        assert t["reached_target"]
         assert t["recovered"] and t["recovery_time"] <= 2.0
         assert t["max_limit_excess"] <= 1e-6
         assert t["max_wheel_drift"] <= 0.005
