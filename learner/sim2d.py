@@ -65,6 +65,7 @@ import numpy as np
 
 from learner.demonstration import EFFECTOR, Demonstration, Environment, FloatArray
 from learner.errors import LearnerError
+from learner.strokes import min_jerk, time_warp
 
 REGION_SIZE = 10.0
 """Side of the square region [units]; positions lie in [0, 10]^2."""
@@ -274,26 +275,6 @@ def _check_scene(env: Environment) -> None:
             )
 
 
-def _min_jerk(s: FloatArray) -> FloatArray:
-    """Minimum-jerk progress 10 s^3 - 15 s^4 + 6 s^5 on [0, 1]."""
-    return s**3 * (10.0 + s * (-15.0 + 6.0 * s))
-
-
-def _time_warp(rng: np.random.Generator) -> Callable[[FloatArray], FloatArray]:
-    """A random smooth monotone map of [0, 1] onto itself (uneven speed along a stroke)."""
-    amp = rng.uniform(-0.25, 0.25, size=2)
-    phase = rng.uniform(0.0, 2 * np.pi, size=2)
-
-    def warp(tau: FloatArray) -> FloatArray:
-        out = tau.copy()
-        for k in range(2):
-            w = 2 * np.pi * (k + 1)
-            out = out + amp[k] / w * (np.sin(w * tau + phase[k]) - np.sin(phase[k]))
-        return np.clip(out, 0.0, 1.0)
-
-    return warp
-
-
 class _Recorder:
     """Accumulates jittered sample times, nominal effector positions and contact."""
 
@@ -329,8 +310,8 @@ class _Recorder:
                 break
         rel = np.array(times[1:]) - self.t[-1]
         tau = rel / rel[-1]
-        warp = _time_warp(self.rng)
-        pts = path(_min_jerk(warp(tau)))
+        warp = time_warp(self.rng, 0.25)
+        pts = path(min_jerk(warp(tau)))
         self.t.extend(float(v) for v in times[1:])
         self.p.extend(pts)
         self.c.extend([contact] * len(rel))

@@ -80,6 +80,7 @@ import numpy as np
 
 from learner.demonstration import EFFECTOR, Demonstration, Environment, FloatArray
 from learner.errors import LearnerError
+from learner.strokes import min_jerk, time_warp
 
 if TYPE_CHECKING:
     from robot_models import Robot
@@ -503,26 +504,6 @@ def _up(height: float) -> FloatArray:
     return np.array([0.0, 0.0, float(height)])
 
 
-def _min_jerk(s: FloatArray) -> FloatArray:
-    """Minimum-jerk progress 10 s^3 - 15 s^4 + 6 s^5 on [0, 1]."""
-    return s**3 * (10.0 + s * (-15.0 + 6.0 * s))
-
-
-def _time_warp(rng: np.random.Generator) -> Callable[[FloatArray], FloatArray]:
-    """A random smooth monotone map of [0, 1] onto itself (uneven speed along a stroke)."""
-    amp = rng.uniform(-0.2, 0.2, size=2)
-    phase = rng.uniform(0.0, 2 * np.pi, size=2)
-
-    def warp(tau: FloatArray) -> FloatArray:
-        out = tau.copy()
-        for k in range(2):
-            w = 2 * np.pi * (k + 1)
-            out = out + amp[k] / w * (np.sin(w * tau + phase[k]) - np.sin(phase[k]))
-        return np.clip(out, 0.0, 1.0)
-
-    return warp
-
-
 class _Recorder:
     """Accumulates jittered sample times, nominal effector positions and contact."""
 
@@ -557,7 +538,7 @@ class _Recorder:
         while times[-1] < self.t[-1] + duration:
             times.append(times[-1] + self._next_dt())
         rel = np.array(times[1:]) - self.t[-1]
-        pts = path(_min_jerk(_time_warp(self.rng)(rel / rel[-1])))
+        pts = path(min_jerk(time_warp(self.rng, 0.2)(rel / rel[-1])))
         self.t.extend(float(v) for v in times[1:])
         self.p.extend(pts)
         self.c.extend([contact] * len(rel))
