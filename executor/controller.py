@@ -453,7 +453,7 @@ class Executor:
         Raises:
             TubeInputError: (and subclasses), as for the constructor; the old tube is kept.
         """
-        data = check_tube(tube)
+        data = tube if isinstance(tube, TubeData) else check_tube(tube)
         old_mode = self._mode
         self._tube = data
         self._last_error = None
@@ -472,6 +472,22 @@ class Executor:
         else:
             self._clock = float(data.nearest_step(obs.tool_position))
             self._mode = "tracking"
+        self._hold = None
+
+    def note_command(self, command: Command) -> None:
+        """Take ``command`` as the last one sent (a daemon's braking command, not this tick's).
+
+        The next tick's acceleration limits start from its velocity targets, so braking by the
+        daemon and resuming the plan never step a joint's velocity by more than ``a_max * dt``.
+
+        Raises:
+            StateError: ``command.v_target`` is not of shape (n_joints,).
+        """
+        s = self.structure
+        v = np.asarray(command.v_target, dtype=np.float64)
+        if v.shape != (s.n_joints,):
+            raise StateError("v_target", f"has shape {v.shape}, expected ({s.n_joints},)")
+        self._v_cmd = np.clip(v, -s.v_max, s.v_max)
         self._hold = None
 
     def step(self, state: RobotState) -> tuple[Command, Status]:

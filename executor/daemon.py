@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import gc
 import logging
 import math
 import threading
@@ -90,6 +91,8 @@ class DaemonSettings:
         max_state_age: a state older than this is stale [s] (wall clock since arrival), > 0.
         idle_status_period: period of the status while there is no tube or no state [s].
         tube_query_timeout: how long the start-up query for a tube waits [s].
+        min_tube_interval: at most one tube payload is validated and switched to per this
+            interval [s]; the newest one waiting is taken, older ones are dropped unread.
     """
 
     robot: str = "athlete"
@@ -97,12 +100,23 @@ class DaemonSettings:
     max_state_age: float = 0.1
     idle_status_period: float = 0.2
     tube_query_timeout: float = 1.0
+    min_tube_interval: float = 0.5
 
     def __post_init__(self) -> None:
-        for name in ("dt", "max_state_age", "idle_status_period", "tube_query_timeout"):
+        for name in (
+            "dt",
+            "max_state_age",
+            "idle_status_period",
+            "tube_query_timeout",
+            "min_tube_interval",
+        ):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
                 raise DaemonSettingsError(name, value)
+
+
+_CLEARED_BY_CONTROL: Final = ("controller failed", "state stale")
+"""Problems that a successful control tick ends."""
 
 
 class DaemonSettingsError(ExecutorError):
@@ -142,14 +156,43 @@ class Slot:
             self._wake.set()
 
     def on_sample(self, sample: zenoh.Sample) -> None:
-        """A Zenoh subscriber callback."""
-        self.put(sample.payload.to_bytes())
+        """A Zenoh subscriber callback (keeps Zenoh's buffer: no copy of a large payload)."""
+        self.put(sample.payload)  # type: ignore[arg-type]
 
     def take(self) -> tuple[bytes, float] | None:
         """The newest (payload, arrival) not yet taken, or None."""
         with self._lock:
             value, self._value = self._value, None
+        if value is not None and not isinstance(value[0], bytes):
+            value = (value[0].to_bytes(), value[1])
         return value
+
+
+class Inbox:
+    """Every payload of a subscription, bounded, with arrival times; callbacks only append.
+
+    The state subscription uses it so that a malformed payload cannot displace a good state
+    that arrived just before it (the loop decodes them all and steps the newest good one).
+    """
+
+    def __init__(self, wake: threading.Event | None = None, maxlen: int = 256) -> None:
+        self._items: collections.deque[tuple[bytes, float]] = collections.deque(maxlen=maxlen)
+        self._wake = wake
+        self.received = 0
+
+    def on_sample(self, sample: zenoh.Sample) -> None:
+        """A Zenoh subscriber callback."""
+        self._items.append((sample.payload.to_bytes(), time.monotonic()))
+        self.received += 1
+        if self._wake is not None:
+            self._wake.set()
+
+    def take_all(self) -> list[tuple[bytes, float]]:
+        """Every (payload, arrival) not yet taken, oldest first."""
+        out = []
+        while self._items:
+            out.append(self._items.popleft())
+        return out
 
 
 def _default_factory(exec_config: Any) -> ControllerFactory:
@@ -198,10 +241,53 @@ class DaemonCore:
         self.problem: str | None = None
         self.stale = False
         self.tube_rejected: str | None = None
-        self.counts = {"states": 0, "states_rejected": 0, "tubes": 0, "tubes_rejected": 0}
+        self.state_rejected: str | None = None
+        self.counts = {
+            "states": 0,
+            "states_rejected": 0,
+            "states_out_of_order": 0,
+            "tubes": 0,
+            "tubes_rejected": 0,
+        }
+        self.learner_alive = False
         self._command_times: collections.deque[float] = collections.deque(maxlen=512)
 
     # ------------------------------------------------------------------ inputs
+
+    def prepare_tube(self, payload: bytes, source: str) -> tuple[Any, Any, Exception | None]:
+        """Parse and check a tube payload, in any thread: (tube, checked data, error)."""
+        from executor.controller import check_tube
+        from learner.tube import tube_from_json
+
+        try:
+            bus.check_payload_size("tube", len(payload))
+            tube = tube_from_json(payload, source)
+            return tube, check_tube(tube), None
+        except (LearnerError, ExecutorError) as exc:
+            return None, None, exc
+
+    def offer_prepared(self, tube: Any, data: Any, error: Exception | None) -> bool:
+        """Make a prepared tube current (:meth:`prepare_tube`); on an error keep the current."""
+        try:
+            if error is not None:
+                raise error
+            if self.controller is None:
+                self.controller = self.factory(self.robot, tube)
+            else:
+                self.controller.set_tube(data)
+        except (LearnerError, ExecutorError) as exc:
+            self.counts["tubes_rejected"] += 1
+            self.tube_rejected = str(exc)
+            self.problem = f"tube rejected, keeping {self.tube_id or 'no tube'}: {exc}"
+            log.error(self.problem)
+            return False
+        self.tube = tube
+        self.tube_id = tube.id()
+        self.counts["tubes"] += 1
+        if self.problem is not None and self.problem.startswith("tube rejected"):
+            self.problem = None
+        log.info("tube %s accepted: %d steps, %.1f s", self.tube_id, tube.n_steps, tube.duration)
+        return True
 
     def offer_tube(self, payload: bytes, source: str = "tube") -> bool:
         """Validate a tube payload and make it current; on failure keep the current one.
@@ -239,8 +325,18 @@ class DaemonCore:
             state = codec.decode_state(payload, nq=self.nq, nv=self.nv)
         except (codec.CodecError, bus.PayloadTooLarge) as exc:
             self.counts["states_rejected"] += 1
+            self.state_rejected = str(exc)
             self.problem = f"state rejected: {exc}"
             log.warning(self.problem)
+            return None
+        last = self.last_state
+        fresh = (
+            self.last_state_arrival is not None
+            and arrival - self.last_state_arrival <= self.settings.max_state_age
+        )
+        if last is not None and fresh and state.stamp <= last.stamp:
+            # from the past: a replay, a reordering; after a stale spell any stamp re-anchors
+            self.counts["states_out_of_order"] += 1
             return None
         self.counts["states"] += 1
         self.last_state, self.last_state_arrival = state, arrival
@@ -256,11 +352,14 @@ class DaemonCore:
 
     def _extra(self, now: float, arrival: float | None) -> dict[str, Any]:
         extra: dict[str, Any] = dict(self.counts)
+        extra["learner_alive"] = self.learner_alive
         extra["rate_hz"] = self.rate_hz(now)
         if arrival is not None:
             extra["state_age_ms"] = 1e3 * (now - arrival)
         if self.tube_rejected is not None:
             extra["tube_rejected"] = self.tube_rejected
+        if self.state_rejected is not None:
+            extra["state_rejected"] = self.state_rejected
         return extra
 
     def _with_problem(self, status: Status) -> Status:
@@ -278,6 +377,17 @@ class DaemonCore:
             raise DaemonStateError("control() called without a tube")
         start = time.monotonic()
         command, status = self.controller.step(state)
+        if self.problem is not None and self.problem.startswith(_CLEARED_BY_CONTROL):
+            self.problem = None  # control is back
+        if self.last_command is not None:  # the last check, against the command last sent
+            v_prev = np.asarray(self.last_command.v_target, dtype=float)
+            dv = self._a_max * self.settings.dt
+            v = np.clip(command.v_target, v_prev - dv, v_prev + dv)
+            v = np.clip(v, -self._v_max, self._v_max)
+            q = np.clip(command.q_target, self._q_min, self._q_max)
+            if np.any(v != command.v_target) or np.any(q != command.q_target):
+                command = dataclasses.replace(command, q_target=q, v_target=v)
+                self._note(command)
         command_bytes = codec.encode_command(command)
         now = time.monotonic()
         self.last_command, self.last_status = command, status
@@ -306,11 +416,18 @@ class DaemonCore:
             gripper = bool(self.last_command.gripper_closed)
             command = Command(stamp=stamp, q_target=q1, v_target=v1, gripper_closed=gripper)
             self.last_command = command
+            self._note(command)
             command_bytes = codec.encode_command(command)
             self._command_times.append(time.monotonic())
         status = self._status("decelerating", stamp, gripper)
         now = time.monotonic()
         return command_bytes, codec.encode_status(status, self._extra(now, self.last_state_arrival))
+
+    def _note(self, command: Command) -> None:
+        """Tell the controller which command was sent instead of its own."""
+        note = getattr(self.controller, "note_command", None)
+        if note is not None:
+            note(command)
 
     def _status(self, mode: Any, stamp: float, gripper: bool) -> Status:
         last = self.last_status
@@ -377,7 +494,7 @@ def run_daemon(
     core = DaemonCore(model, settings, factory, exec_config)
     keys = bus.Keys(settings.robot)
     wake = threading.Event()
-    state_slot = Slot(wake)
+    state_slot = Inbox(wake)
     tube_slot = Slot(wake)
     with bus.open_session(options) as session:
         subs = [
@@ -393,6 +510,13 @@ def run_daemon(
         )
         status_pub = session.declare_publisher(
             keys.status, encoding=zenoh.Encoding(codec.STATUS_ENCODING)
+        )
+
+        def on_alive(sample: zenoh.Sample) -> None:
+            core.learner_alive = sample.kind == zenoh.SampleKind.PUT
+
+        subs.append(
+            session.liveliness().declare_subscriber(keys.alive("learner"), on_alive, history=True)
         )
         token = session.liveliness().declare_token(keys.alive("executor"))
         try:
@@ -450,7 +574,7 @@ def _loop(
     settings: DaemonSettings,
     flag: bus.StopFlag,
     wake: threading.Event,
-    state_slot: Slot,
+    state_slot: Inbox,
     tube_slot: Slot,
     command_pub: zenoh.Publisher,
     status_pub: zenoh.Publisher,
@@ -461,16 +585,48 @@ def _loop(
     # A tube put before this session's subscription reached the router is lost to it: until a
     # tube is in hand, ask the learner's queryable again every tube_query_timeout.
     next_ask = time.monotonic() + settings.tube_query_timeout
+    ready: list[tuple[Any, Any, Exception | None]] = []
+    ready_lock = threading.Lock()
+
+    def prepare() -> None:  # tubes are parsed and checked here, never in the control loop
+        next_tube = -math.inf
+        while not flag.is_set():
+            delay = next_tube - time.monotonic()
+            flag.wait(POLL_PERIOD if delay <= 0 else min(POLL_PERIOD, delay))
+            if time.monotonic() < next_tube:
+                continue
+            tube = tube_slot.take()
+            if tube is None:
+                continue
+            result = core.prepare_tube(tube[0], "pft tube")
+            with ready_lock:
+                ready.append(result)
+            wake.set()
+            next_tube = time.monotonic() + settings.min_tube_interval
+
+    worker = threading.Thread(target=prepare, name="pft-tube-worker", daemon=True)
+    worker.start()
+    gc.collect()
+    gc.freeze()  # the model, the solver, the modules: no full collection walks them again
     while not flag.is_set():
         wake.clear()
-        if core.tube is None and time.monotonic() >= next_ask:
+        if core.controller is None and time.monotonic() >= next_ask:
             ask_for_tube()
             next_ask = time.monotonic() + settings.tube_query_timeout
-        tube = tube_slot.take()
-        if tube is not None:
-            core.offer_tube(tube[0], "pft tube")
-        fresh = state_slot.take()
-        state = core.offer_state(*fresh) if fresh is not None else None
+        with ready_lock:
+            results, ready[:] = list(ready), []
+        for result in results:
+            first = core.controller is None
+            core.offer_prepared(*result)
+            if first and core.controller is not None:
+                gc.collect()
+                gc.freeze()
+        fresh = None
+        state = None
+        for payload, arrival in state_slot.take_all():
+            decoded = core.offer_state(payload, arrival)
+            if decoded is not None:
+                fresh, state = (payload, arrival), decoded
         now = time.monotonic()
         if fresh is not None and state is not None and core.controller is not None:
             if core.stale:
@@ -487,6 +643,8 @@ def _loop(
                     command_pub.put(brake_cmd)
             else:
                 command_pub.put(command)
+                if core.problem is not None and not core.problem.startswith("tube rejected"):
+                    core.problem = None  # reported on this tick's status; control is back
             status_pub.put(status)
             next_brake = now + settings.dt
         elif core.last_state_arrival is not None and core.controller is not None:
