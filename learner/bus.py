@@ -283,6 +283,20 @@ def validate_endpoint(endpoint: str, where: str = "endpoint") -> str:
     return endpoint
 
 
+MAX_MESSAGE_KEY: Final = "transport/link/rx/max_message_size"
+ZENOH_DEFAULT_MAX_MESSAGE: Final = 1 << 30
+"""Zenoh's own receive limit for one reassembled message [bytes] (1 GiB)."""
+
+
+def max_message_size() -> int:
+    """The transport's receive limit [bytes]: the largest payload cap plus 1 MiB of framing.
+
+    A message beyond every cap would be rejected after decoding anyway; the transport refuses
+    it before it is reassembled, so a runaway peer cannot make a process buffer a gigabyte.
+    """
+    return max(PAYLOAD_CAPS.values()) + _MiB
+
+
 def _insert(config: zenoh.Config, key: str, value: object) -> None:
     try:
         config.insert_json5(key, json.dumps(value))
@@ -330,6 +344,9 @@ def make_config(options: BusOptions) -> zenoh.Config:
             raise BusConfigError("connect-timeout", f"{timeout} s must be >= 0, or -1 (forever)")
         _insert(config, "connect/timeout_ms", -1 if timeout < 0 else int(timeout * 1000))
         _insert(config, "connect/retry", {"period_init_ms": 100, "period_max_ms": 1000})
+    # a configuration file that sets its own receive limit keeps it
+    if json.loads(config.get_json(MAX_MESSAGE_KEY)) == ZENOH_DEFAULT_MAX_MESSAGE:
+        _insert(config, MAX_MESSAGE_KEY, max_message_size())
     return config
 
 

@@ -179,3 +179,12 @@ def test_router_stops_on_sigterm():
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+def test_transport_refuses_messages_beyond_every_payload_cap(tmp_path):
+    limit = json.loads(bus.make_config(bus.BusOptions()).get_json(bus.MAX_MESSAGE_KEY))
+    assert limit == max(bus.PAYLOAD_CAPS.values()) + 1024 * 1024 == bus.max_message_size()
+    own = tmp_path / "own.json5"
+    own.write_text("{transport: {link: {rx: {max_message_size: 4096}}}}")
+    config = bus.make_config(bus.BusOptions(config_file=own))
+    assert json.loads(config.get_json(bus.MAX_MESSAGE_KEY)) == 4096
