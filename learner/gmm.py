@@ -64,10 +64,10 @@ from numpy.typing import ArrayLike, NDArray
 from learner.demonstration import Demonstration, Environment, FloatArray
 from learner.errors import LearnerError
 from learner.keytimes import key_times
-from learner.motion_vars import DEFAULT_RELEVANCE, MotionVariable, relevant_objects
+from learner.motion_vars import DEFAULT_RELEVANCE, MotionVariable
 from learner.pft import PftBuild, build_pft
 from learner.recognition import LabelModel as RecognizerModel
-from learner.recognition import Recognizer, Score
+from learner.recognition import Recognizer, Score, scene_key
 
 __all__ = [
     "BICSelection",
@@ -655,19 +655,7 @@ class GMMRecognizer:
         self, m: RecognizerModel, env: Environment, start: ArrayLike | None
     ) -> tuple[object, ...]:
         """A build depends on the label, its relevant objects' initial states and the start."""
-        parts: list[object] = [m.label]
-        for name in relevant_objects(m.variables):
-            p = env.positions.get(name)
-            o = env.orientations.get(name)
-            parts.append(
-                (
-                    name,
-                    None if p is None else tuple(np.asarray(p, dtype=float).ravel().tolist()),
-                    None if o is None else tuple(np.asarray(o, dtype=float).ravel().tolist()),
-                )
-            )
-        parts.append(None if start is None else tuple(np.asarray(start, float).ravel().tolist()))
-        return tuple(parts)
+        return scene_key(m.label, m.variables, env, start)
 
     def _builds(
         self, label: str, env: Environment, start: ArrayLike | None

@@ -58,7 +58,7 @@ from learner.pft import DEFAULT_FLOOR_RATIO
 from learner.similar import extract_relevant_states
 from learner.tube import Tube
 
-__all__ = ["LabelModel", "Recognizer", "Score", "tube_log_likelihood"]
+__all__ = ["LabelModel", "Recognizer", "Score", "scene_key", "tube_log_likelihood"]
 
 FloatArray = NDArray[np.float64]
 
@@ -134,6 +134,36 @@ class LabelModel:
     groups: list[list[Demonstration]]
     scale: float
     error: str = ""
+
+
+def scene_key(
+    label: str, variables: Sequence[MotionVariable], env: Environment, start: ArrayLike | None
+) -> tuple[object, ...]:
+    """A hashable key of what a label's tube depends on in a scene.
+
+    A tube depends on the label, the initial states of the objects its motion variables refer
+    to (not on the other objects of the scene) and the pinned start, so tubes for scenes that
+    agree on those are made once.
+
+    Args:
+        label: the motion label.
+        variables: the label's motion variables.
+        env: the scene.
+        start: the pinned effector start, shape (d,), or None.
+    """
+    parts: list[object] = [label]
+    for name in relevant_objects(variables):
+        p = env.positions.get(name)
+        o = env.orientations.get(name)
+        parts.append(
+            (
+                name,
+                None if p is None else tuple(np.asarray(p, dtype=float).ravel().tolist()),
+                None if o is None else tuple(np.asarray(o, dtype=float).ravel().tolist()),
+            )
+        )
+    parts.append(None if start is None else tuple(np.asarray(start, float).ravel().tolist()))
+    return tuple(parts)
 
 
 class Recognizer:
@@ -266,19 +296,7 @@ class Recognizer:
     def _cache_key(
         model: LabelModel, env: Environment, start: ArrayLike | None
     ) -> tuple[object, ...]:
-        parts: list[object] = [model.label]
-        for name in relevant_objects(model.variables):
-            p = env.positions.get(name)
-            o = env.orientations.get(name)
-            parts.append(
-                (
-                    name,
-                    None if p is None else tuple(np.asarray(p, dtype=float).ravel().tolist()),
-                    None if o is None else tuple(np.asarray(o, dtype=float).ravel().tolist()),
-                )
-            )
-        parts.append(None if start is None else tuple(np.asarray(start, float).ravel().tolist()))
-        return tuple(parts)
+        return scene_key(model.label, model.variables, env, start)
 
     def _score_label(self, model: LabelModel, demo: Demonstration, n_keys: int) -> Score:
         if model.error:
