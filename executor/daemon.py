@@ -295,28 +295,7 @@ class DaemonCore:
         Returns:
             True when the tube was accepted.
         """
-        from learner.tube import tube_from_json
-
-        try:
-            bus.check_payload_size("tube", len(payload))
-            tube = tube_from_json(payload, source)
-            if self.controller is None:
-                self.controller = self.factory(self.robot, tube)
-            else:
-                self.controller.set_tube(tube)
-        except (LearnerError, ExecutorError) as exc:
-            self.counts["tubes_rejected"] += 1
-            self.tube_rejected = str(exc)
-            self.problem = f"tube rejected, keeping {self.tube_id or 'no tube'}: {exc}"
-            log.error(self.problem)
-            return False
-        self.tube = tube
-        self.tube_id = tube.id()
-        self.counts["tubes"] += 1
-        if self.problem is not None and self.problem.startswith("tube rejected"):
-            self.problem = None  # solved; the reason stays in extra.tube_rejected
-        log.info("tube %s accepted: %d steps, %.1f s", self.tube_id, tube.n_steps, tube.duration)
-        return True
+        return self.offer_prepared(*self.prepare_tube(payload, source))
 
     def offer_state(self, payload: bytes, arrival: float) -> RobotState | None:
         """Decode a state payload; returns it, or None (counted and reported) when malformed."""
