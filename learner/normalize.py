@@ -13,12 +13,19 @@ neighbours of a key map its sample onto the same target, so the normalised path 
 
 Choices (the paper does not specify them):
 
-* **Rotation.** 2D: the rotation by the angle from ``p1 - p0`` to ``q1 - q0``. 3D: the
-  *minimal* rotation taking one direction onto the other (Rodrigues, about ``u x v``); when
-  the two directions are parallel it is the identity, so a vertical stays vertical. For exactly
-  opposite directions it is the half turn about the axis perpendicular to the segment that is
-  closest to the vertical (the vertical itself for a horizontal segment, so up stays up;
-  ``e_x`` for a vertical segment).
+* **Rotation** (:func:`segment_rotation`). 2D: the rotation by the angle from ``p1 - p0`` to
+  ``q1 - q0``. 3D: a yaw about the world vertical (z) by the angle between the horizontal
+  projections of the two displacements, then the tilt, the minimal rotation from the yawed
+  source direction onto the target direction, which turns about the horizontal axis
+  perpendicular to their common heading by the difference of their elevations. So up stays up
+  except for that elevation change: a lifted carry in one heading maps onto a lifted carry in
+  any other (the *minimal* rotation alone, about ``u x v``, turns a carry along +x onto one
+  along -x by a half turn about a horizontal axis and puts its lift below the ground). A
+  direction within :data:`HEADING_TOL` (horizontal fraction 0.1, 5.7 degrees) of the vertical
+  has no heading -- a straight lift's heading is tremor -- so when the source or the target is
+  that steep there is no yaw and the rotation is the minimal one, near the identity between
+  two near-verticals; the yaw is faded in linearly up to twice that fraction so that the
+  rotation is continuous in the data. Opposite verticals get the half turn about ``e_x``.
 * **Degenerate segments.** When the source or the target displacement is shorter than
   ``degenerate_tol`` (a grasp and release at one spot, a dwell), no similarity can map it
   without blowing up noise, so the segment is *translated*, with the translation blended
@@ -58,6 +65,7 @@ from learner.errors import LearnerError
 from learner.keytimes import key_times
 
 __all__ = [
+    "HEADING_TOL",
     "NormalizationError",
     "RelativeTarget",
     "SimilarityTransform",
@@ -70,6 +78,7 @@ __all__ = [
     "quat_multiply",
     "resolve_key_targets",
     "rotation_between",
+    "segment_rotation",
     "segment_transform",
     "wrap_angle",
 ]
@@ -228,8 +237,27 @@ def quat_mean(q: ArrayLike) -> FloatArray:
     return np.asarray(m if m[0] >= 0.0 else -m, dtype=np.float64)
 
 
+def _unit_directions(u: ArrayLike, v: ArrayLike, caller: str) -> tuple[FloatArray, FloatArray]:
+    """``u / |u|`` and ``v / |v|`` after checking their shapes, for ``caller``'s messages."""
+    a = np.asarray(u, dtype=np.float64)
+    b = np.asarray(v, dtype=np.float64)
+    if a.shape != b.shape or a.shape not in ((2,), (3,)):
+        raise NormalizationError(
+            f"{caller} needs two directions of shape (2,) or (3,), got {a.shape} and {b.shape}"
+        )
+    na, nb = float(np.linalg.norm(a)), float(np.linalg.norm(b))
+    if not (np.isfinite(na) and np.isfinite(nb)) or na == 0.0 or nb == 0.0:
+        raise NormalizationError(
+            f"{caller} needs finite non-zero directions, got {a.tolist()} and {b.tolist()}"
+        )
+    return a / na, b / nb
+
+
 def rotation_between(u: ArrayLike, v: ArrayLike) -> FloatArray:
     """The rotation taking direction ``u`` onto direction ``v`` (2D, or minimal in 3D).
+
+    This is the 3D normalisation's tilt and its fallback when a heading is undefined; a
+    segment as a whole is turned by :func:`segment_rotation`.
 
     Args:
         u: source direction, shape (2,) or (3,), non-zero.
@@ -243,17 +271,7 @@ def rotation_between(u: ArrayLike, v: ArrayLike) -> FloatArray:
     Raises:
         NormalizationError: wrong shapes or a zero direction.
     """
-    a = np.asarray(u, dtype=np.float64)
-    b = np.asarray(v, dtype=np.float64)
-    if a.shape != b.shape or a.shape not in ((2,), (3,)):
-        raise NormalizationError(
-            f"rotation_between needs two directions of shape (2,) or (3,), got {a.shape} "
-            f"and {b.shape}"
-        )
-    na, nb = float(np.linalg.norm(a)), float(np.linalg.norm(b))
-    if na == 0.0 or nb == 0.0:
-        raise NormalizationError("rotation_between needs non-zero directions")
-    a, b = a / na, b / nb
+    a, b = _unit_directions(u, v, "rotation_between")
     if a.shape == (2,):
         th = float(np.arctan2(a[0] * b[1] - a[1] * b[0], a @ b))
         c, s = np.cos(th), np.sin(th)
@@ -276,6 +294,55 @@ def rotation_between(u: ArrayLike, v: ArrayLike) -> FloatArray:
 
 
 # --------------------------------------------------------------------------- segment transforms
+
+HEADING_TOL = 0.1
+"""Horizontal fraction ``|u_xy| / |u|`` of a 3D direction below which it has no heading.
+
+Below it (a direction within 5.7 degrees of the vertical) :func:`segment_rotation` does not yaw;
+from twice it (11.5 degrees) on it yaws by the full heading difference; in between the yaw is
+scaled linearly, so the rotation is continuous in the data.
+"""
+
+
+def segment_rotation(u: ArrayLike, v: ArrayLike, heading_tol: float = HEADING_TOL) -> FloatArray:
+    """The rotation of a segment whose end-point displacement ``u`` must become ``v``.
+
+    2D: the rotation by the angle from ``u`` to ``v`` (:func:`rotation_between`). 3D:
+    ``R = R_tilt @ R_yaw``, where ``R_yaw`` turns about the world vertical (z) by the angle
+    from the horizontal projection of ``u`` to that of ``v``, and ``R_tilt`` is the minimal
+    rotation from ``R_yaw u`` onto ``v``: both then have the same heading, so it turns about
+    the horizontal axis perpendicular to that heading, by the difference of their elevations.
+    Up stays up apart from that elevation change, so a lifted stroke stays lifted in any
+    heading. A heading needs a horizontal part: with ``f = min(|u_xy| / |u|, |v_xy| / |v|)``
+    the yaw angle is scaled by ``clip(f / heading_tol - 1, 0, 1)``, so a near-vertical segment
+    (a straight lift, whose heading is noise) gets ``R_yaw = I``, i.e. the minimal rotation,
+    which is near the identity for two near-vertical directions.
+
+    Args:
+        u: source displacement, shape (2,) or (3,), non-zero [data units].
+        v: target displacement, same shape, non-zero [data units].
+        heading_tol: horizontal fraction below which a 3D direction has no heading, in
+            (0, 0.5] (see :data:`HEADING_TOL`).
+
+    Returns:
+        Rotation matrix R, shape (d, d), with ``R u / |u| = v / |v|``.
+
+    Raises:
+        NormalizationError: wrong shapes, a zero direction, or ``heading_tol`` out of range.
+    """
+    a, b = _unit_directions(u, v, "segment_rotation")
+    if not 0.0 < heading_tol <= 0.5:
+        raise NormalizationError(f"heading_tol must be in (0, 0.5], got {heading_tol}")
+    if a.shape == (2,):
+        return rotation_between(u, v)
+    f = min(float(np.hypot(a[0], a[1])), float(np.hypot(b[0], b[1])))
+    weight = min(max(f / heading_tol - 1.0, 0.0), 1.0)
+    if weight == 0.0:
+        return rotation_between(a, b)
+    yaw = weight * float(np.arctan2(a[0] * b[1] - a[1] * b[0], a[0] * b[0] + a[1] * b[1]))
+    c, s = np.cos(yaw), np.sin(yaw)
+    r_yaw = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return np.asarray(rotation_between(r_yaw @ a, b) @ r_yaw, dtype=np.float64)
 
 
 @dataclass(frozen=True)
@@ -306,6 +373,8 @@ def segment_transform(
 ) -> SimilarityTransform | None:
     """The similarity taking segment end points ``p0, p1`` onto ``q0, q1``.
 
+    Its rotation is :func:`segment_rotation` of the two displacements (yaw, then tilt, in 3D).
+
     Args:
         p0: source start, shape (d,).
         p1: source end, shape (d,).
@@ -324,7 +393,7 @@ def segment_transform(
     if nu < degenerate_tol or nv < degenerate_tol or nu == 0.0 or nv == 0.0:
         return None
     return SimilarityTransform(
-        scale=nv / nu, rotation=rotation_between(du, dv), source_origin=a0, target_origin=b0
+        scale=nv / nu, rotation=segment_rotation(du, dv), source_origin=a0, target_origin=b0
     )
 
 

@@ -65,7 +65,7 @@ import numpy as np
 
 from learner.demonstration import EFFECTOR, Demonstration, Environment, FloatArray
 from learner.errors import LearnerError
-from learner.strokes import min_jerk, time_warp
+from learner.strokes import Recorder, carried_path, tremor
 
 REGION_SIZE = 10.0
 """Side of the square region [units]; positions lie in [0, 10]^2."""
@@ -173,6 +173,7 @@ USERS = (
 """The two simulated users: a quick steady one and a slower, shakier one."""
 
 _TREMOR_RHO = 0.8  # AR(1) coefficient per sample of the tremor
+_TIME_WARP = 0.25  # amplitude of a stroke's random time warp (learner.strokes.time_warp)
 
 
 def check_motion(motion: str) -> None:
@@ -275,48 +276,6 @@ def _check_scene(env: Environment) -> None:
             )
 
 
-class _Recorder:
-    """Accumulates jittered sample times, nominal effector positions and contact."""
-
-    def __init__(self, start: FloatArray, user: UserStyle, rng: np.random.Generator) -> None:
-        self.user = user
-        self.rng = rng
-        self.t: list[float] = [0.0]
-        self.p: list[FloatArray] = [np.asarray(start, dtype=float).copy()]
-        self.c: list[int] = [0]
-
-    @property
-    def here(self) -> FloatArray:
-        return self.p[-1]
-
-    def _next_dt(self) -> float:
-        u = self.user
-        return float(u.sample_period * (1.0 + self.rng.uniform(-u.jitter, u.jitter)))
-
-    def dwell(self, n: int, contact: int) -> None:
-        for _ in range(n):
-            self.t.append(self.t[-1] + self._next_dt())
-            self.p.append(self.here.copy())
-            self.c.append(contact)
-
-    def stroke(
-        self, path: Callable[[FloatArray], FloatArray], duration: float, contact: int
-    ) -> None:
-        """Sample ``path(progress)`` over ``duration`` [s]; progress (k,) in [0, 1] -> (k, 2)."""
-        times = [self.t[-1]]
-        while True:
-            times.append(times[-1] + self._next_dt())
-            if times[-1] >= self.t[-1] + duration:
-                break
-        rel = np.array(times[1:]) - self.t[-1]
-        tau = rel / rel[-1]
-        warp = time_warp(self.rng, 0.25)
-        pts = path(min_jerk(warp(tau)))
-        self.t.extend(float(v) for v in times[1:])
-        self.p.extend(pts)
-        self.c.extend([contact] * len(rel))
-
-
 def _duration(length: float, speed: float, rng: np.random.Generator) -> float:
     """Stroke duration [s]: a reaction part plus length over a randomly varied speed."""
     return float(0.3 + length / (speed * rng.uniform(0.75, 1.3)))
@@ -339,7 +298,12 @@ def _inside(path: Callable[[FloatArray], FloatArray]) -> bool:
 
 
 def _bowed_stroke(
-    rec: _Recorder, target: FloatArray, bow: float, contact: int, speed_factor: float = 1.0
+    rec: Recorder,
+    user: UserStyle,
+    target: FloatArray,
+    bow: float,
+    contact: int,
+    speed_factor: float = 1.0,
 ) -> None:
     a = rec.here.copy()
     path = _bowed_path(a, target, bow)
@@ -347,11 +311,16 @@ def _bowed_stroke(
         bow *= 0.5
         path = _bowed_path(a, target, bow)
     length = float(np.linalg.norm(target - a)) * (1.0 + 2.0 * bow**2)
-    rec.stroke(path, _duration(length, rec.user.speed * speed_factor, rec.rng), contact)
+    rec.stroke(path, _duration(length, user.speed * speed_factor, rec.rng), contact)
 
 
 def _spiral_stroke(
-    rec: _Recorder, center: FloatArray, target: FloatArray, direction: int, contact: int
+    rec: Recorder,
+    user: UserStyle,
+    center: FloatArray,
+    target: FloatArray,
+    direction: int,
+    contact: int,
 ) -> None:
     """Carry about ``center`` from here to ``target``, turning in ``direction`` (+1 = CCW)."""
     a = rec.here.copy()
@@ -367,7 +336,7 @@ def _spiral_stroke(
         return center + np.column_stack([r * np.cos(th), r * np.sin(th)])
 
     length = abs(sweep) * 0.5 * (r0 + r1)
-    rec.stroke(path, _duration(length, rec.user.speed * 2.4, rec.rng), contact)
+    rec.stroke(path, _duration(length, user.speed * 2.4, rec.rng), contact)
 
 
 def _random_start(box: FloatArray, rng: np.random.Generator) -> FloatArray:
@@ -375,16 +344,6 @@ def _random_start(box: FloatArray, rng: np.random.Generator) -> FloatArray:
         p = rng.uniform(START_MARGIN, REGION_SIZE - START_MARGIN, size=2)
         if np.linalg.norm(p - box) >= START_CLEARANCE:
             return p
-
-
-def _tremor(n: int, sigma: float, rng: np.random.Generator) -> FloatArray:
-    """AR(1) noise of stationary standard deviation ``sigma``, shape (n, 2)."""
-    e = np.empty((n, 2))
-    e[0] = rng.normal(0.0, sigma, size=2)
-    k = np.sqrt(1.0 - _TREMOR_RHO**2) * sigma
-    for i in range(1, n):
-        e[i] = _TREMOR_RHO * e[i - 1] + rng.normal(0.0, k, size=2)
-    return e
 
 
 def demonstrate(
@@ -415,7 +374,7 @@ def demonstrate(
     bin_ = np.asarray(env.positions["bin"], dtype=float)
     xm = np.asarray(env.positions["x"], dtype=float)
     e0 = _random_start(box0, rng) if start is None else np.asarray(start, dtype=float)
-    rec = _Recorder(e0, user, rng)
+    rec = Recorder(e0, user.sample_period, user.jitter, _TIME_WARP, rng)
 
     def bow() -> float:
         return float(rng.normal(user.bow_mean, user.bow_sd))
@@ -426,7 +385,7 @@ def demonstrate(
     toward = grasp - e0
     u = toward / np.linalg.norm(toward)
     pre = grasp - u * rng.uniform(0.2, 0.5) + np.array([-u[1], u[0]]) * rng.normal(0.0, 0.05)
-    _bowed_stroke(rec, pre, bow(), contact=0)
+    _bowed_stroke(rec, user, pre, bow(), contact=0)
     final = _bowed_path(rec.here.copy(), grasp, 0.3 * bow())
     rec.stroke(final, float(rng.uniform(0.3, 0.6)), contact=0)
     # 3-4: hesitate, press, hold still for a moment
@@ -437,22 +396,18 @@ def demonstrate(
     offset = box0 - grasp
     release = box_target(motion, env) + rng.normal(0.0, RELEASE_SIGMA, size=2) - offset
     if motion.startswith("encircle"):
-        _spiral_stroke(rec, bin_, release, +1 if motion == "encircle_ccw" else -1, contact=1)
+        _spiral_stroke(rec, user, bin_, release, +1 if motion == "encircle_ccw" else -1, contact=1)
     else:
-        _bowed_stroke(rec, release, bow(), contact=1, speed_factor=0.85)
+        _bowed_stroke(rec, user, release, bow(), contact=1, speed_factor=0.85)
     # 6: settle, release, rest
     rec.dwell(int(rng.integers(1, 4)), contact=1)
     i_release = len(rec.t)
     rec.dwell(int(rng.integers(2, 6)), contact=0)
 
     t = np.array(rec.t)
-    eff = np.array(rec.p) + _tremor(len(t), user.tremor, rng)
     n = len(t)
-    box = np.empty((n, 2))
-    box[:i_press] = box0
-    carried = eff[i_press:i_release] + (box0 - eff[i_press])  # the box keeps its grip offset
-    box[i_press:i_release] = carried
-    box[i_release:] = carried[-1]
+    eff = np.array(rec.p) + tremor(n, 2, user.tremor, _TREMOR_RHO, rng)
+    box = carried_path(eff, box0, i_press, i_release)  # the box keeps its grip offset
     contact = np.array(rec.c, dtype=np.int8)
     return Demonstration(
         name=name or motion,

@@ -16,13 +16,14 @@ top is once the box stands on the platform: ``platform + (0, 0, box_height)``.
 sector in front of the tool limb (the limb between the base and the tool frame): horizontal
 distance from the limb's first joint axis in :attr:`TaskScene.radial`, direction within
 :attr:`TaskScene.azimuth` of the limb's outward direction; their distance is in
-:attr:`TaskScene.separation`, clear of the stance wheels and outside the chassis. A scene
-is kept only if the tool reaches the operator's nominal path through it (home, above the box,
-the grasp point, the carrying height above both, the place point, the retreat) by inverse
-kinematics of the tool limb alone, the chassis and stance legs held in the robot's manipulation
-configuration, with every joint at least :attr:`TaskScene.ik_margin` inside its limits and the
-tool within :data:`IK_TOLERANCE` of each point. The executor can also move the chassis, so its
-reach is larger: the scenes are conservative.
+:attr:`TaskScene.separation` (which keeps the footprints apart), in any direction from each
+other, clear of the stance wheels and outside the chassis. A scene is kept only if the tool
+reaches the operator's nominal path through it (home, above the box, the grasp point, the
+carrying height above both, the place point, the retreat) by inverse kinematics of the tool limb
+alone, the chassis and stance legs held in the robot's manipulation configuration, with every
+joint at least :attr:`TaskScene.ik_margin` inside its limits and the tool within
+:data:`IK_TOLERANCE` of each point. The executor can also move the chassis, so its reach is
+larger: the scenes are conservative.
 
 **The teleoperator** (:func:`demonstrate`). A person steers the tool with TRACK: smooth, but
 human:
@@ -47,22 +48,43 @@ effector. Samples are :attr:`TaskScene.sample_period` apart with 10 % jitter.
 **Speeds.** ATHLETE's joints move at most 0.3 rad/s (pitch) and 0.5 rad/s (yaw, roll), and its
 tool is about 1.2 m from the hip, so the operator keeps to tool speeds around 0.1 m/s: a mean
 stroke speed (:attr:`TaskScene.speed`) of 0.07 m/s, whose minimum-jerk peak is 1.875 times that.
-Measured on 30 demonstrations (seed 0): mean speed while moving 0.079 m/s, peak speed over
-0.5 s 0.12-0.17 m/s, duration 48-65 s; following them with limb 1 alone (inverse kinematics at
-every sample) needs at most 45-61 % of a joint's velocity limit, which leaves the executor room
-to correct and to recover. The panda's scene is the same task scaled to the arm (a 6 cm box, a
-12 cm platform) at 0.06 m/s: mean 0.069 m/s, peaks 0.09-0.14 m/s, 27-36 s, at most 16 % of the
-arm's velocity limits. :func:`peak_speed` measures a demonstration's peak speed.
+Measured on 30 demonstrations (seed 0): mean speed while moving (above 0.03 m/s) 0.079 m/s, peak
+speed over 0.5 s 0.12-0.20 m/s, duration 52-68 s; following them with limb 1 alone (inverse
+kinematics at every sample) drives the fastest joint at 40-71 % of its velocity limit over 0.5 s
+(44-77 % between consecutive samples, tremor included), which leaves the executor room to
+correct and to recover. The panda's scene is the same task scaled to the arm (a 6 cm box, a
+12 cm platform) at 0.06 m/s: mean 0.068 m/s, peaks 0.10-0.15 m/s, 27-37 s, the fastest joint at
+10-18 % of its velocity limit over 0.5 s. :func:`peak_speed` measures a demonstration's peak
+speed.
 
-**Why the platform is on one side.** The learner normalises each segment of a demonstration by
-a similarity transform in 3D (scale and the minimal rotation between the segment's end-point
-displacements). Between scenes whose box-to-platform directions differ by a large angle that
-rotation tips the lifted carrying stroke over (a half turn about a horizontal axis puts the
-lift below the ground), and the tube widens (a largest standard deviation of 0.40 m in one
-such scene). So the operator sets the platform up on the robot's left of the box, within
-:attr:`TaskScene.heading` (+-40 degrees of world +y): the box and the platform are still placed
-at random, and the tube's largest standard deviation is 0.09-0.15 m (median 0.11 m; tubes from
-5 demonstrations, seed 0, for 20 scenes).
+**Tube widths.** The platform may stand on any side of the box: the learner's 3D normalisation
+yaws each segment about the vertical before it tilts it
+(:func:`learner.normalize.segment_rotation`), so a lifted carry in one heading maps onto a
+lifted carry in any other. The placement rules alone decide the headings: for ATHLETE mostly
+across the limb (of 200 scenes, 153 carry within 30 degrees of +y or -y and 8 within 30 degrees
+of +-x, since the sector's radial depth, 0.70 m, is less than the least separation, 0.75 m), for
+the panda all round (4-32 of 200 in every 30-degree sector). The largest standard deviation of a
+tube (square root of the largest eigenvalue of any step's covariance), for tubes from 5
+demonstrations (seed 0) in 20 scenes (``random_environment(numpy.random.default_rng(0))``):
+
+========================================================  ================  ================
+normalisation, placement                                  ATHLETE [m]       panda [m]
+========================================================  ================  ================
+yaw and tilt, platform anywhere (this module)             0.09-0.14 (0.12)  0.03-0.06 (0.05)
+minimal rotation, platform anywhere                       0.18-0.55 (0.35)  0.08-0.22 (0.13)
+minimal rotation, platform within 40 degrees of +y (old)  0.09-0.14 (0.11)  0.05-0.07 (0.06)
+========================================================  ================  ================
+
+(ranges over the scenes, medians in brackets). The minimal rotation turns a carry about a nearly
+horizontal axis when the headings differ a lot, and normalised carries dip below the grasp (in
+the 8 scenes of ``tests/test_sim3d.py`` by up to 0.48 m, into the ground). What width remains is
+the operator's, not the heading's: ATHLETE's widest direction is horizontal, across the carry,
+0.107-0.117 times the box-to-platform distance (the carrying stroke's sideways bow, standard
+deviation 0.1 of its length). The panda's is mostly vertical, 0.136-0.155 times that distance:
+the operator's carrying height is set by the box, the platform and the clearance, but the
+uniform scale that fits a demonstration's chord onto the new one scales its lift with the
+horizontal distance (in the widest of those scenes, 0.44 m apart, the normalised carries top out
+at 0.26-0.39 m, the operator's at 0.25-0.27 m).
 
 Everything is deterministic per seed: :func:`generate` draws from
 ``numpy.random.default_rng([seed, SEED_SALT])``.
@@ -80,7 +102,7 @@ import numpy as np
 
 from learner.demonstration import EFFECTOR, Demonstration, Environment, FloatArray
 from learner.errors import LearnerError
-from learner.strokes import min_jerk, time_warp
+from learner.strokes import Recorder, carried_path, tremor
 
 if TYPE_CHECKING:
     from robot_models import Robot
@@ -101,6 +123,8 @@ SEED_SALT = 3
 """Second entry of the seed sequence of :func:`generate` (distinct from the 2D simulator's)."""
 
 _TREMOR_RHO = 0.85  # AR(1) coefficient per sample of the tremor
+_JITTER = 0.1  # relative jitter of the sample period
+_TIME_WARP = 0.2  # amplitude of a stroke's random time warp (learner.strokes.time_warp)
 
 
 class Sim3dError(LearnerError):
@@ -155,9 +179,6 @@ class TaskScene:
             or platform, seen from the limb's first joint axis [rad].
         separation: range of the horizontal distance between box and platform centres [m]
             (the least keeps their footprints apart, the most keeps a trial short).
-        heading: world-frame direction from the box to the platform, as (centre, half-width)
-            of the allowed range of its azimuth [rad] (the operator sets the platform up on
-            one side of the box; see the module docstring for why).
         wheel_clearance: least horizontal distance of a footprint centre from a stance wheel [m].
         clearance: height of the carrying stroke above the higher of the box top and the place
             point [m].
@@ -183,7 +204,6 @@ class TaskScene:
     radial: tuple[float, float]
     azimuth: float
     separation: tuple[float, float]
-    heading: tuple[float, float]
     wheel_clearance: float
     clearance: float
     approach_height: float
@@ -214,7 +234,6 @@ SCENES: dict[str, TaskScene] = {
         radial=(0.55, 1.25),
         azimuth=np.deg2rad(65.0),
         separation=(0.75, 1.3),
-        heading=(np.pi / 2, np.deg2rad(40.0)),
         wheel_clearance=0.70,
         clearance=0.12,
         approach_height=0.15,
@@ -238,7 +257,6 @@ SCENES: dict[str, TaskScene] = {
         radial=(0.35, 0.65),
         azimuth=np.deg2rad(70.0),
         separation=(0.20, 0.45),
-        heading=(np.pi / 2, np.deg2rad(40.0)),
         wheel_clearance=0.0,
         clearance=0.06,
         approach_height=0.06,
@@ -443,10 +461,6 @@ def random_environment(
         apart = float(np.linalg.norm(box_xy - platform_xy))
         if not scene.separation[0] <= apart <= scene.separation[1]:
             continue
-        rel = platform_xy - box_xy
-        off = float(np.arctan2(rel[1], rel[0])) - scene.heading[0]
-        if abs((off + np.pi) % (2 * np.pi) - np.pi) > scene.heading[1]:
-            continue
         env = Environment(
             positions={
                 "box": np.array([box_xy[0], box_xy[1], scene.box_height]),
@@ -504,46 +518,6 @@ def _up(height: float) -> FloatArray:
     return np.array([0.0, 0.0, float(height)])
 
 
-class _Recorder:
-    """Accumulates jittered sample times, nominal effector positions and contact."""
-
-    def __init__(self, start: FloatArray, scene: TaskScene, rng: np.random.Generator) -> None:
-        self.scene = scene
-        self.rng = rng
-        self.t: list[float] = [0.0]
-        self.p: list[FloatArray] = [np.asarray(start, dtype=float).copy()]
-        self.c: list[int] = [0]
-
-    @property
-    def here(self) -> FloatArray:
-        return self.p[-1]
-
-    def _next_dt(self) -> float:
-        return float(self.scene.sample_period * (1.0 + self.rng.uniform(-0.1, 0.1)))
-
-    def dwell(self, duration: float, contact: int) -> None:
-        end = self.t[-1] + duration
-        while self.t[-1] + 0.5 * self.scene.sample_period < end:
-            self.t.append(self.t[-1] + self._next_dt())
-            self.p.append(self.here.copy())
-            self.c.append(contact)
-
-    def stroke(
-        self, path: Callable[[FloatArray], FloatArray], length: float, contact: int, slow: float
-    ) -> None:
-        """Sample ``path(progress)`` ((k,) -> (k, 3)) over a human duration for ``length`` m."""
-        speed = self.scene.speed * slow * self.rng.uniform(0.8, 1.2)
-        duration = float(self.rng.uniform(0.3, 0.6) + length / speed)
-        times = [self.t[-1]]
-        while times[-1] < self.t[-1] + duration:
-            times.append(times[-1] + self._next_dt())
-        rel = np.array(times[1:]) - self.t[-1]
-        pts = path(min_jerk(time_warp(self.rng, 0.2)(rel / rel[-1])))
-        self.t.extend(float(v) for v in times[1:])
-        self.p.extend(pts)
-        self.c.extend([contact] * len(rel))
-
-
 def _lifted_path(
     a: FloatArray, b: FloatArray, bow: float, lift: float
 ) -> tuple[Callable[[FloatArray], FloatArray], float]:
@@ -563,16 +537,6 @@ def _lifted_path(
 
     pts = path(np.linspace(0.0, 1.0, 33))
     return path, float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
-
-
-def _tremor(n: int, sigma: float, rng: np.random.Generator) -> FloatArray:
-    """AR(1) noise of stationary standard deviation ``sigma``, shape (n, 3)."""
-    e = np.empty((n, 3))
-    e[0] = rng.normal(0.0, sigma, size=3)
-    k = np.sqrt(1.0 - _TREMOR_RHO**2) * sigma
-    for i in range(1, n):
-        e[i] = _TREMOR_RHO * e[i - 1] + rng.normal(0.0, k, size=3)
-    return e
 
 
 def demonstrate(
@@ -597,11 +561,14 @@ def demonstrate(
     home = reach_for(robot).home
     box0, place = _box_and_place(env, scene)
     platform = np.asarray(env.positions["platform"], dtype=float)
-    rec = _Recorder(home + rng.normal(0.0, scene.start_sigma, size=3), scene, rng)
+    start = home + rng.normal(0.0, scene.start_sigma, size=3)
+    rec = Recorder(start, scene.sample_period, _JITTER, _TIME_WARP, rng)
 
     def stroke(target: FloatArray, bow: float, lift: float, contact: int, slow: float) -> None:
+        """A lifted stroke to ``target`` at ``slow`` times the operator's speed."""
         path, length = _lifted_path(rec.here.copy(), np.asarray(target, dtype=float), bow, lift)
-        rec.stroke(path, length, contact, slow)
+        speed = scene.speed * slow * rng.uniform(0.8, 1.2)
+        rec.stroke(path, float(rng.uniform(0.3, 0.6) + length / speed), contact)
 
     # 1-2: from rest, a curved lifted stroke to above the box
     above_box = box0 + _up(scene.approach_height) + np.r_[rng.normal(0, 0.02, 2), 0.0]
@@ -610,13 +577,13 @@ def demonstrate(
     grasp = box0 + rng.normal(0.0, scene.grasp_sigma, size=3)
     hover = grasp + _up(rng.uniform(0.2, 0.35) * scene.approach_height)
     stroke(hover + np.r_[rng.normal(0, 0.01, 2), 0.0], 0.0, 0.0, 0, 0.6)
-    rec.dwell(float(rng.uniform(0.5, 1.5)), contact=0)
+    rec.dwell_for(float(rng.uniform(0.5, 1.5)), contact=0)
     stroke(hover, 0.0, 0.0, 0, 0.3)
     stroke(grasp, 0.0, 0.0, 0, 0.4)
     # 4: close the gripper and wait for it
-    rec.dwell(float(rng.uniform(0.3, 0.6)), contact=0)
+    rec.dwell_for(float(rng.uniform(0.3, 0.6)), contact=0)
     i_grasp = len(rec.t)
-    rec.dwell(float(rng.uniform(0.4, 0.8)), contact=1)
+    rec.dwell_for(float(rng.uniform(0.4, 0.8)), contact=1)
     # 5: lift the box over the platform's edge
     carry = max(box0[2], place[2]) + scene.clearance
     stroke(np.array([grasp[0], grasp[1], carry]), 0.0, 0.0, 1, 0.8)
@@ -634,20 +601,16 @@ def demonstrate(
     stroke(release + _up(0.25 * scene.clearance), 0.0, 0.0, 1, 0.7)
     stroke(release, 0.0, 0.0, 1, 0.4)
     # 7: settle, release, retreat
-    rec.dwell(float(rng.uniform(0.3, 0.7)), contact=1)
+    rec.dwell_for(float(rng.uniform(0.3, 0.7)), contact=1)
     i_release = len(rec.t)
-    rec.dwell(float(rng.uniform(0.3, 0.6)), contact=0)
+    rec.dwell_for(float(rng.uniform(0.3, 0.6)), contact=0)
     stroke(release + _up(scene.retreat), 0.0, 0.0, 0, 0.8)
-    rec.dwell(float(rng.uniform(0.2, 0.4)), contact=0)
+    rec.dwell_for(float(rng.uniform(0.2, 0.4)), contact=0)
 
     t = np.array(rec.t)
     n = t.shape[0]
-    eff = np.array(rec.p) + _tremor(n, scene.tremor, rng)
-    box = np.empty((n, 3))
-    box[:i_grasp] = box0
-    carried = eff[i_grasp:i_release] + (box0 - eff[i_grasp])
-    box[i_grasp:i_release] = carried
-    box[i_release:] = carried[-1]
+    eff = np.array(rec.p) + tremor(n, 3, scene.tremor, _TREMOR_RHO, rng)
+    box = carried_path(eff, box0, i_grasp, i_release)
     return Demonstration(
         name=name,
         label=LABEL,

@@ -15,14 +15,18 @@ from its own relevant objects at its first sample (and its own first effector sa
 new start is pinned), the new one from ``env_new`` (and ``start``); free keys keep the
 demonstration's own displacements in both. The normalisation maps each segment's chord
 ``c_demo`` (between consecutive key targets) onto ``c_new`` by a scale ``rho = |c_new| /
-|c_demo|`` and a rotation by the angle ``phi`` between them, so the distance is
+|c_demo|`` and a rotation by the angle ``phi``: in 2D the angle between the chords, in 3D
+the angle of the rotation the normalisation actually applies
+(:func:`learner.normalize.segment_rotation`: yaw about the vertical, then tilt), so the
+distance is
 
     dist(d) = sqrt( sum over segments of  log(rho_s)^2 + phi_s^2 )
 
 which is dimensionless, zero when the relevant geometry is the same, and grows with the
 deformation the normalisation must apply: a carry of 0.3 units stretched to 3 units counts
 as far whatever the units (a plain difference of positions would rate it like 3 -> 5.7). It
-is unchanged when demonstrations and scene are rotated, scaled or translated together.
+is unchanged when demonstrations and scene are scaled, translated or rotated together (in 3D,
+rotated about the vertical).
 Segments whose chord is degenerate in both scenes count zero; in one scene only, ``rho`` uses
 the degenerate tolerance as length. Orientation: for every object an orientation variable
 refers to, the squared angle between its initial orientation in the demonstration and in the
@@ -52,6 +56,7 @@ from learner.normalize import (
     quat_log,
     quat_multiply,
     resolve_key_targets,
+    segment_rotation,
     wrap_angle,
 )
 
@@ -215,12 +220,15 @@ def _chain_distance(own_t: FloatArray, new_t: FloatArray, tol: float) -> float:
     both = (n_own >= tol) & (n_new >= tol)
     rho = np.maximum(n_new, tol) / np.maximum(n_own, tol)
     sq = np.log(rho) ** 2
-    dot = np.einsum("ij,ij->i", c_own, c_new)
+    phi = np.zeros(len(c_own))
     if c_own.shape[1] == 2:
+        dot = np.einsum("ij,ij->i", c_own, c_new)
         cross = np.abs(c_own[:, 0] * c_new[:, 1] - c_own[:, 1] * c_new[:, 0])
+        phi = np.where(both, np.arctan2(cross, dot), 0.0)
     else:
-        cross = np.linalg.norm(np.cross(c_own, c_new), axis=1)
-    phi = np.where(both, np.arctan2(cross, dot), 0.0)
+        for s in np.flatnonzero(both):
+            r = segment_rotation(c_own[s], c_new[s])
+            phi[s] = np.arccos(np.clip(0.5 * (np.trace(r) - 1.0), -1.0, 1.0))
     sq = np.where(~both & (n_own < tol) & (n_new < tol), 0.0, sq + phi**2)
     return float(np.sum(sq))
 

@@ -224,3 +224,20 @@ def test_contact_schedule_majority_and_flicker_fallback():
     contact, keys = _contact_schedule(frac, np.array([[0, 1, 4, 5]] * 3), 4, 6)
     assert keys == [0, 1, 4, 5]
     assert contact.tolist() == [0, 1, 1, 1, 0, 0]
+
+
+def test_3d_similarity_counts_the_turn_the_normalisation_applies():
+    from learner.similar import _chain_distance
+
+    # chord (1, 0, 0) onto (0, 2, 2): scale 2 sqrt 2; the normalisation turns by yaw 90 deg
+    # about z, then tilts 45 deg, R = Rx(45) Rz(90), trace cos 45, so the angle is
+    # arccos((cos 45 - 1) / 2) = 98.4 deg (the plain angle between the chords is 90 deg)
+    own = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    new = np.array([[0.0, 0.0, 0.0], [0.0, 2.0, 2.0]])
+    phi = np.arccos((np.cos(np.pi / 4) - 1.0) / 2.0)
+    expected = np.log(2.0 * np.sqrt(2.0)) ** 2 + phi**2
+    assert _chain_distance(own, new, 1e-9) == pytest.approx(expected, rel=1e-12)
+    # a pure change of heading counts its angle, in 3D as in 2D
+    turned = np.array([[0.0, 0.0, 0.0], [np.cos(2.5), np.sin(2.5), 0.0]])
+    assert _chain_distance(own, turned, 1e-9) == pytest.approx(2.5**2, rel=1e-12)
+    assert _chain_distance(own[:, :2], turned[:, :2], 1e-9) == pytest.approx(2.5**2, rel=1e-12)

@@ -5,7 +5,8 @@ from learner import sim3d
 from learner.demo_files import check_demonstration, read_demo_set
 from learner.errors import LearnerError
 from learner.keytimes import key_times
-from learner.pft import learn_pft
+from learner.motion_vars import identify_motion_variables
+from learner.pft import build_pft, learn_pft
 from robot_models import Kinematics, load, solve_positions
 
 
@@ -27,9 +28,11 @@ def reach_limb1(robot, kin, target):
     return result
 
 
-def test_scenes_are_placed_as_documented(scenes):
-    scene = sim3d.scene_for("athlete")
-    reach = sim3d.reach_for("athlete")
+def check_placement(robot, scenes):
+    """The documented placement rules; returns the box-to-platform headings [deg]."""
+    scene = sim3d.scene_for(robot)
+    reach = sim3d.reach_for(robot)
+    headings = []
     for env in scenes:
         box, platform = env.positions["box"], env.positions["platform"]
         assert box.shape == (3,) and platform.shape == (3,)
@@ -37,13 +40,37 @@ def test_scenes_are_placed_as_documented(scenes):
         assert platform[2] == scene.platform_height
         apart = np.linalg.norm(platform[:2] - box[:2])
         assert scene.separation[0] <= apart <= scene.separation[1]
-        heading = np.arctan2(*(platform[1::-1] - box[1::-1]))
-        assert abs(heading - np.pi / 2) <= scene.heading[1] + 1e-12
+        # the footprints cannot overlap in any orientation: their circumscribed circles are apart
+        assert apart > np.sqrt(2.0) * (scene.box_half_size + scene.platform_half_size)
         for p in (box, platform):
-            r = np.linalg.norm(p[:2] - reach.shoulder[:2])
+            out = p[:2] - reach.shoulder[:2]
+            r = np.linalg.norm(out)
             assert scene.radial[0] <= r <= scene.radial[1]
-            wheels = reach.wheels[:, :2]
-            assert np.min(np.linalg.norm(wheels - p[:2], axis=1)) >= scene.wheel_clearance
+            assert abs(np.arctan2(out[1], out[0])) <= scene.azimuth  # the tool limb points along +x
+            if reach.wheels.size:
+                wheels = reach.wheels[:, :2]
+                assert np.min(np.linalg.norm(wheels - p[:2], axis=1)) >= scene.wheel_clearance
+        headings.append(np.rad2deg(np.arctan2(*(platform[1::-1] - box[1::-1]))))
+    return np.array(headings)
+
+
+def test_scenes_are_placed_as_documented(scenes):
+    headings = check_placement("athlete", scenes)
+    # the platform is on either side of the box, not only within 40 degrees of +y (the
+    # robot's left): these 8 scenes carry towards 103, -91, -74, -126, 26, 98, -73 and -90
+    # degrees
+    assert np.sum(headings < 0.0) >= 3 and np.sum(headings > 0.0) >= 3
+    assert np.sum(np.abs(headings - 90.0) > 40.0) >= 5
+
+
+def test_panda_scenes_put_the_platform_all_around_the_box():
+    rng = np.random.default_rng(42)
+    headings = check_placement("panda", [sim3d.random_environment(rng, "panda") for _ in range(8)])
+    # 97, 5, -165, 109, -110, 169, 110 and -103 degrees: left and right of the box, towards
+    # and away from the robot
+    assert np.any(headings > 0.0) and np.any(headings < 0.0)
+    assert np.any(np.abs(headings) < 90.0) and np.any(np.abs(headings) > 90.0)
+    assert np.sum(np.abs(headings - 90.0) > 40.0) >= 4
 
 
 def test_scenes_are_within_reach_of_limb_1(scenes):
@@ -171,6 +198,23 @@ def test_the_learner_makes_a_3d_tube_from_them(demos, scenes):
     place = env.positions["platform"] + sim3d.scene_for("athlete").place_offset
     assert np.linalg.norm(tube.mean[release] - place) < 0.02
     assert list(tube.contact[grasp : grasp + 3]) == [1, 1, 1]
+
+
+def test_carries_in_any_heading_make_narrow_tubes_that_stay_lifted(demos, scenes):
+    # The demonstrations carry towards 36, 36, -62, 82 and 93 degrees, the scenes towards
+    # -126 to 103 degrees. Normalised by the minimal rotation between the carry chords, these
+    # tubes had largest standard deviations of 0.19-0.52 m and carries that dipped up to 0.48 m
+    # below the grasp (into the ground); by yaw and tilt, 0.09-0.14 m (the operator's sideways
+    # bow, sd 0.1 of the carry's length) and never more than the tremor below it.
+    variables = identify_motion_variables(demos)
+    for env in scenes:
+        build = build_pft(demos, env, variables)
+        largest = np.sqrt(np.max(np.linalg.eigvalsh(build.tube.covariance)))
+        assert 0.05 < largest < 0.15
+        for nd in build.normalized:
+            grasp, release = key_times(nd)[1:3]
+            z = nd.effector[grasp : release + 1, 2]
+            assert z.min() > min(z[0], z[-1]) - 0.01
 
 
 def test_panda_scene_is_the_task_scaled_to_the_arm():
