@@ -1,9 +1,6 @@
 """The executor daemon as a real process on a real Zenoh bus on loopback."""
 
 import json
-import signal
-import subprocess
-import sys
 import threading
 import time
 
@@ -13,7 +10,7 @@ import pytest
 import robot_models
 from executor import codec
 from executor.plant import Plant
-from learner import bus, sim3d
+from learner import sim3d
 from learner.pft import learn_pft
 from learner.tube import tube_to_json
 
@@ -62,38 +59,13 @@ def task():
 
 
 @pytest.fixture
-def daemon():
-    port = bus.free_tcp_port()
-    with bus.open_session(bus.loopback(port, mode="router", listen=True)) as session:
-        inbox = Inbox(session)
-        proc = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "learner.cli",
-                "executor",
-                "--mode",
-                "client",
-                "--connect",
-                f"tcp/127.0.0.1:{port}",
-                "--no-multicast",
-                "--connect-timeout",
-                "10",
-            ],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-        )
-        try:
-            assert bus.wait_alive(session, "athlete", ["executor"], timeout=30.0) == set()
-            yield session, inbox, proc
-        finally:
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGTERM)
-            t0 = time.monotonic()
-            code = proc.wait(timeout=10)
-            took = time.monotonic() - t0
-        assert code == 0, proc.stdout.read().decode()[-2000:]
-        assert took < 2.0
+def daemon(system):
+    """The executor daemon, a client of this test's router: (session, inbox, system)."""
+    inbox = Inbox(system.session)
+    system.start("executor", system.client("executor"))
+    system.wait_alive(["executor"], timeout=30.0)
+    yield system.session, inbox, system
+    system.stop_cleanly("executor", within=2.0)
 
 
 def test_idle_without_a_tube(daemon):
@@ -105,7 +77,7 @@ def test_idle_without_a_tube(daemon):
 
 
 def test_malformed_tubes_are_rejected_and_the_daemon_goes_on(daemon, task):
-    session, inbox, proc = daemon
+    session, inbox, system = daemon
     _, tube = task
     session.put("pft/athlete/tube", b'{"schema": "pft.tube/1", "label": ')
     msg = inbox.wait_status(lambda m: m.extra.get("tubes_rejected") == 1)
@@ -118,7 +90,7 @@ def test_malformed_tubes_are_rejected_and_the_daemon_goes_on(daemon, task):
     session.put("pft/athlete/tube", json.dumps(obj).encode())
     msg = inbox.wait_status(lambda m: m.extra.get("tubes_rejected") == 2)
     assert "covariance" in msg.extra["tube_rejected"] and "7" in msg.extra["tube_rejected"]
-    assert msg.extra["tubes"] == 0 and proc.poll() is None
+    assert msg.extra["tubes"] == 0 and system.running("executor")
 
     # a valid tube is then accepted
     session.put("pft/athlete/tube", tube_to_json(tube))
@@ -171,12 +143,19 @@ class Loop:
         return commands
 
 
-def test_stale_state_brakes_within_limits_and_resumes(daemon, task):
-    session, inbox, proc = daemon
+def following(daemon, task):
+    """The daemon following the task's tube, and the robot's loop (no state put yet)."""
+    session, inbox, _ = daemon
     env, tube = task
     session.put("pft/athlete/tube", tube_to_json(tube))
     inbox.wait_status(lambda m: m.extra.get("tubes") == 1)
-    loop = Loop(session, inbox, env)
+    return Loop(session, inbox, env)
+
+
+def test_stale_state_brakes_within_limits_and_resumes(daemon, task):
+    session, inbox, system = daemon
+    _, tube = task
+    loop = following(daemon, task)
     loop.run(60)
     with inbox.lock:
         n_before = len(inbox.commands)
@@ -211,15 +190,12 @@ def test_stale_state_brakes_within_limits_and_resumes(daemon, task):
     msg = inbox.wait_status(lambda m: m.extra["states"] == 65)
     assert msg.status.tube_id == tube.id()
     assert msg.status.last_error is None or "stale" not in msg.status.last_error
-    assert proc.poll() is None
+    assert system.running("executor")
 
 
 def test_a_new_tube_replaces_the_current_one_without_a_jump(daemon, task):
     session, inbox, _ = daemon
-    env, tube = task
-    session.put("pft/athlete/tube", tube_to_json(tube))
-    inbox.wait_status(lambda m: m.extra.get("tubes") == 1)
-    loop = Loop(session, inbox, env)
+    loop = following(daemon, task)
     before = loop.run(80)
     moved = sim3d.random_environment(np.random.default_rng(9))
     other = learn_pft(sim3d.generate(5, 1), moved)
