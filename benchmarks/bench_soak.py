@@ -13,19 +13,25 @@ What runs, all on this machine's loopback (scouting off):
   one starts, until the duration is over.
 
 Sampled: the daemon's resident memory (``VmRSS`` of ``/proc/PID/status``) every
-:data:`SAMPLE_PERIOD`; from every status the controller's tick time (``tick_time_ms``: linearise,
-update, solve, check) and the daemon's time from a state's arrival to its command being encoded
-(``extra.daemon_ms``); the arrival time of every command.
+:data:`SAMPLE_PERIOD`, and at the end the part of it that is Zenoh shared memory (mappings of
+``/dev/shm`` in ``/proc/PID/smaps``); from every status the controller's tick time
+(``tick_time_ms``: linearise, update, solve, check) and the daemon's time from a state's
+arrival to its command being encoded (``extra.daemon_ms``); the arrival time of every command.
 
 Figures: tick and daemon time p50/p99/max per minute and overall; commands per second (1-s
 windows while a robot runs, the first two seconds of each repetition left out); resident memory
 at one minute, at the end and its largest value after the first minute. The memory must not
 grow by more than :data:`GROWTH_LIMIT` after the first minute; the growth from ten seconds
 after the first tube switch (the start of the second repetition, past the first minute) is
-reported too. Measured separately: the daemon's resident memory steps up by 19-20 MiB once,
-when the second payload of 20 kB or more arrives on its tube subscription (20 kB of garbage
-does it as well; the same handling in-process, without Zenoh, adds nothing), and stays flat
-over any number of later tubes.
+reported too.
+
+What the first minute holds: the daemon's start, the first tube (52 MiB when it arrives: the
+MPC executor and its solver are built) and the first repetition of the task; the first tube
+switch comes after it, past the baseline, so whatever a switch costs counts as growth. With
+Zenoh's shared memory on, that switch cost 19.4 MiB (the sender's 16 MiB pool, its 1.25 MiB
+metadata segment and 2 MiB of buffers, mapped into the daemon at the second tube payload and
+never unmapped); it is off on the bus (:func:`learner.bus.bus_defaults`), and the
+shared-memory figure shows it stays at 0.
 
     python -m benchmarks bench_soak                        # ten minutes (make bench)
     PFT_SOAK_SECONDS=120 python -m benchmarks bench_soak   # a quick look
@@ -257,6 +263,7 @@ def _soak(seconds: float, folder: Path) -> dict[str, Any]:
                 )
                 k += 1
             sampler.poll()
+            shm_kib = bus.shared_memory_kib(daemon.pid)
             elapsed = time.monotonic() - t0
             for sub in subs:
                 sub.undeclare()
@@ -265,7 +272,9 @@ def _soak(seconds: float, folder: Path) -> dict[str, Any]:
         _stop(daemon)
         for f in logs.values():
             f.close()
-    return _figures(watch, sampler.samples, repetitions, t0, elapsed, daemon.returncode)
+    result = _figures(watch, sampler.samples, repetitions, t0, elapsed, daemon.returncode)
+    result["memory"]["shared_memory_kib"] = shm_kib
+    return result
 
 
 def _percentiles(values: list[float]) -> dict[str, float | int | None]:
@@ -401,13 +410,22 @@ def main(out_dir: Path, seconds: float | None = None) -> dict[str, Any]:
     )
     print_table(
         f"soak: daemon resident memory (every {SAMPLE_PERIOD:.0f} s)",
-        ["first [MiB]", "at 1 min [MiB]", "max after [MiB]", "end [MiB]", "growth [%]", "held"],
+        [
+            "first [MiB]",
+            "at 1 min [MiB]",
+            "max after [MiB]",
+            "end [MiB]",
+            "of it /dev/shm [MiB]",
+            "growth [%]",
+            "held",
+        ],
         [
             [
                 mem["first_kib"] / 1024,
                 mem["baseline_kib"] / 1024,
                 mem["max_after_baseline_kib"] / 1024,
                 mem["end_kib"] / 1024,
+                mem["shared_memory_kib"] / 1024,
                 100.0 * mem["growth_after_baseline"],
                 f"{'yes' if mem['held'] else 'NO'} (limit {100 * GROWTH_LIMIT:.0f} %)",
             ]

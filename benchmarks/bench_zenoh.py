@@ -11,7 +11,11 @@ router session in this one):
    steps the plant with it, and repeats. The time from the put to the command's arrival is
    the round trip: Zenoh both ways, the daemon's decode, step and encode. Measured *with the
    solve* (the MPC executor following a tube) and *without* (the same daemon with a controller
-   that holds position and solves nothing), so the difference is the controller.
+   that holds position and solves nothing), so the difference is the controller. Halfway
+   through, a second tube of the same scene (another demonstration set) is put: the daemon
+   switches to it at run time (parsed and checked on its tube worker, then handed to the
+   controller as :class:`executor.controller.TubeData`), and the time from that put to the
+   first status naming the new tube is reported.
 3. **Tube delivery.** A 200-step 3D tube (``learner.pft.make_pft(..., length=200)``) put from
    this process; another process receives it, validates it (:func:`learner.tube.tube_from_json`,
    schema and content) and puts a 16-byte acknowledgement. Reported: put to acknowledgement,
@@ -24,6 +28,7 @@ router session in this one):
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -40,8 +45,10 @@ import zenoh
 
 from benchmarks.common import print_table, summary_ms, time_calls, write_json
 from executor import codec
+from executor.controller import TubeData
 from executor.state import Command, RobotState, Status
 from learner import bus
+from learner.tube import Tube
 
 ROUND_TRIPS = 600
 TUBE_DELIVERIES = 100
@@ -56,7 +63,7 @@ class HoldController:
     is the bus, the codecs and the daemon's own work.
     """
 
-    def __init__(self, robot: Any, tube: Any) -> None:
+    def __init__(self, robot: Any, tube: Tube) -> None:
         self.sq = robot.joint_slice_q
         self.n = int(robot.n_joints)
         self.tube_id = tube.id()
@@ -79,12 +86,12 @@ class HoldController:
         )
         return command, status
 
-    def set_tube(self, tube: Any) -> None:
-        """Keep holding; note the tube id."""
-        self.tube_id = tube.id()
+    def set_tube(self, tube: TubeData) -> None:
+        """Keep holding; note the id of the tube the daemon switched to (checked data)."""
+        self.tube_id = tube.id
 
 
-def hold_factory(robot: Any, tube: Any) -> HoldController:
+def hold_factory(robot: Any, tube: Tube) -> HoldController:
     """Controller factory of the daemon for the round trip without the solve."""
     return HoldController(robot, tube)
 
@@ -164,13 +171,13 @@ def _stop(procs: Sequence[subprocess.Popen[bytes]]) -> None:
             p.wait()
 
 
-def _scene(n_steps: int | None = None) -> tuple[Any, Any, bytes]:
-    """(environment, tube, tube bytes) of the box-to-platform task, seed 1."""
+def _scene(n_steps: int | None = None, seed: int = 1) -> tuple[Any, Any, bytes]:
+    """(environment, tube, tube bytes) of the box-to-platform task, demonstrations ``seed``."""
     from learner import sim3d
     from learner.pft import learn_pft
     from learner.tube import tube_to_json
 
-    demos = sim3d.generate(5, 1)
+    demos = sim3d.generate(5, seed)
     env = sim3d.random_environment(np.random.default_rng(5))
     tube = learn_pft(demos, env, length=n_steps)
     return env, tube, tube_to_json(tube)
@@ -222,7 +229,17 @@ class _Answers:
 # ------------------------------------------------------------------------------ 2. round trip
 
 
-def _round_trip(mode: str, env: Any, tube_bytes: bytes, n: int) -> dict[str, Any]:
+def _round_trip(
+    mode: str, env: Any, tubes: tuple[tuple[str, bytes], tuple[str, bytes]], n: int
+) -> dict[str, Any]:
+    """``n`` round trips (after 50 to warm up); the second tube is put halfway.
+
+    Args:
+        mode: "solve" (the MPC executor) or "hold" (:class:`HoldController`).
+        env: the scene's environment.
+        tubes: (id, payload) of the first tube and of the one switched to.
+        n: round trips measured.
+    """
     import robot_models
     from executor.plant import Plant
     from learner import sim3d
@@ -242,11 +259,15 @@ def _round_trip(mode: str, env: Any, tube_bytes: bytes, n: int) -> dict[str, Any
     samples: list[float] = []
     status_ms: list[float] = []
     late = 0
+    (_, tube_bytes), (second_id, second_bytes) = tubes
+    switch_at = math.inf
     with bus.open_session(bus.loopback(port, mode="router", listen=True)) as session:
         session.declare_subscriber(keys.command, answers.on_command)
         session.declare_queryable(keys.tube, lambda q: q.reply(keys.tube, tube_bytes))
-        statuses: list[bytes] = []
-        session.declare_subscriber(keys.status, lambda s: statuses.append(s.payload.to_bytes()))
+        statuses: list[tuple[float, bytes]] = []
+        session.declare_subscriber(
+            keys.status, lambda s: statuses.append((time.perf_counter(), s.payload.to_bytes()))
+        )
         pub = session.declare_publisher(
             keys.state, congestion_control=zenoh.CongestionControl.DROP, express=True
         )
@@ -257,6 +278,9 @@ def _round_trip(mode: str, env: Any, tube_bytes: bytes, n: int) -> dict[str, Any
             session.put(keys.tube, tube_bytes)
             time.sleep(0.5)
             for k in range(n + 50):
+                if k == 50 + n // 2:  # a tube switch at run time
+                    switch_at = time.perf_counter()
+                    session.put(keys.tube, second_bytes)
                 state = plant.state
                 t0 = time.perf_counter()
                 pub.put(codec.encode_state(state))
@@ -279,15 +303,21 @@ def _round_trip(mode: str, env: Any, tube_bytes: bytes, n: int) -> dict[str, Any
                 plant.step(command, 0.02)
         finally:
             _stop([daemon])
-        for raw in statuses:
+        switched = math.nan
+        for arrival, raw in statuses:
             try:
                 msg = codec.decode_status(raw)
             except codec.CodecError:
                 continue
             if "daemon_ms" in msg.extra and msg.status.iterations > 0:
                 status_ms.append(float(msg.status.solve_time_ms))
+            if arrival >= switch_at and msg.status.tube_id == second_id and math.isnan(switched):
+                switched = arrival - switch_at
+    if math.isnan(switched):
+        raise RuntimeError(f"{mode}: the daemon never reported the second tube {second_id}")
     out = summary_ms(np.array(samples))
     out["timeouts"] = late
+    out["switch_ms"] = 1e3 * switched
     if status_ms:
         out["solve_median_ms"] = float(np.median(status_ms))
     return out
@@ -421,16 +451,18 @@ def main(out_dir: Path) -> dict[str, Any]:
         ["case", "median [us]", "p99 [us]", "bytes"],
         rows,
     )
-    env, _, tube_bytes = _scene()
+    env, tube, tube_bytes = _scene()
+    _, second, second_bytes = _scene(seed=2)
+    tubes = ((tube.id(), tube_bytes), (second.id(), second_bytes))
     round_trip = {
-        "with the solve (MPC executor)": _round_trip("solve", env, tube_bytes, ROUND_TRIPS),
-        "without the solve (hold controller)": _round_trip("hold", env, tube_bytes, ROUND_TRIPS),
+        "with the solve (MPC executor)": _round_trip("solve", env, tubes, ROUND_TRIPS),
+        "without the solve (hold controller)": _round_trip("hold", env, tubes, ROUND_TRIPS),
     }
     print_table(
-        "state -> command round trip through the executor daemon (loopback)",
-        ["daemon", "median [ms]", "p99 [ms]", "max [ms]", "n", "timeouts"],
+        "state -> command round trip through the executor daemon (loopback), a tube switch halfway",
+        ["daemon", "median [ms]", "p99 [ms]", "max [ms]", "n", "timeouts", "switch [ms]"],
         [
-            [k, v["median_ms"], v["p99_ms"], v["max_ms"], v["n"], v["timeouts"]]
+            [k, v["median_ms"], v["p99_ms"], v["max_ms"], v["n"], v["timeouts"], v["switch_ms"]]
             for k, v in round_trip.items()
         ],
     )

@@ -30,6 +30,11 @@ states come back, it resumes from the measured state.
 returns, the subscriptions, liveliness token and session are closed, and the process exits
 (well within 2 s).
 
+**Rejections.** Every rejected payload is counted and its reason put on the status (below);
+the log gets the first rejection on a key in full, then at most one summary line per key per
+second (:class:`learner.bus.RejectionLog`), so garbage at 1,000 payloads a second cannot
+flood it.
+
 The status carries ``extra``: ``state_age_ms`` (the state's arrival to the start of its
 step), ``daemon_ms`` (the state's arrival to its command being encoded, ready to put),
 ``rate_hz`` (commands per second over the last second), counts of ``states``,
@@ -73,12 +78,17 @@ class Controller(Protocol):
         ...
 
     def set_tube(self, tube: Any) -> None:
-        """Replace the tube, continuing from its nearest point."""
+        """Replace the tube, continuing from its nearest point.
+
+        ``tube`` is the checked data of :func:`executor.controller.check_tube`
+        (:class:`executor.controller.TubeData`, its id the attribute ``id``), made off the
+        control loop by :meth:`DaemonCore.prepare_tube`.
+        """
         ...
 
 
 ControllerFactory = Callable[[Any, Any], Controller]
-"""``factory(robot, tube) -> Controller``; called for the first tube."""
+"""``factory(robot, tube) -> Controller``; called with the first :class:`learner.tube.Tube`."""
 
 
 @dataclass(frozen=True)
@@ -250,6 +260,9 @@ class DaemonCore:
             "tubes_rejected": 0,
         }
         self.learner_alive = False
+        self.keys = bus.Keys(settings.robot)
+        self.rejections = bus.RejectionLog(log)
+        """The log lines of rejected payloads, at most one per key per second."""
         self._command_times: collections.deque[float] = collections.deque(maxlen=512)
 
     # ------------------------------------------------------------------ inputs
@@ -279,7 +292,7 @@ class DaemonCore:
             self.counts["tubes_rejected"] += 1
             self.tube_rejected = str(exc)
             self.problem = f"tube rejected, keeping {self.tube_id or 'no tube'}: {exc}"
-            log.error(self.problem)
+            self.rejections.rejected(self.keys.tube, self.problem, logging.ERROR)
             return False
         self.tube = tube
         self.tube_id = tube.id()
@@ -306,7 +319,7 @@ class DaemonCore:
             self.counts["states_rejected"] += 1
             self.state_rejected = str(exc)
             self.problem = f"state rejected: {exc}"
-            log.warning(self.problem)
+            self.rejections.rejected(self.keys.state, self.problem)
             return None
         last = self.last_state
         fresh = (
@@ -471,7 +484,7 @@ def run_daemon(
         exec_config = ExecutorConfig(dt=settings.dt)
     model = robot if robot is not None else robot_models.load(settings.robot)
     core = DaemonCore(model, settings, factory, exec_config)
-    keys = bus.Keys(settings.robot)
+    keys = core.keys
     wake = threading.Event()
     state_slot = Inbox(wake)
     tube_slot = Slot(wake)
@@ -646,4 +659,6 @@ def _loop(
             stamp = core.last_state.stamp if core.last_state is not None else 0.0
             status_pub.put(core.idle_status(stamp))
             next_idle = now + settings.idle_status_period
+        core.rejections.flush(now)
         wake.wait(POLL_PERIOD)
+    core.rejections.flush(final=True)

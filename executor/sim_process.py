@@ -22,7 +22,9 @@ Once a second, and on request (a Zenoh query on the same key, answered after the
 the process puts its facts on ``pft/<robot>/sim``: JSON ``pft.sim/1`` with the simulated
 time, the plant metrics (limit excesses, wheel drift, box state), the number of commands
 applied and rejected, pushes applied, and watchdog trips. It declares the liveliness token
-``pft/alive/<robot>/robot``.
+``pft/alive/<robot>/robot``. A rejected command or push is counted there; the log gets the
+first of a burst in full and then at most one summary a second per key
+(:class:`learner.bus.RejectionLog`).
 """
 
 from __future__ import annotations
@@ -217,6 +219,9 @@ class SimulatedRobot:
         self.holding = True
         self.last_error: str | None = None
         self.last_command_stamp = -math.inf
+        self.keys = bus.Keys(settings.robot)
+        self.rejections = bus.RejectionLog(log)
+        """The log lines of rejected commands and pushes, at most one per key per second."""
 
     def _hold(self) -> Command:
         q = self.plant.state.q
@@ -236,7 +241,7 @@ class SimulatedRobot:
         except (codec.CodecError, bus.PayloadTooLarge) as exc:
             self.commands_rejected += 1
             self.last_error = f"command rejected: {exc}"
-            log.warning(self.last_error)
+            self.rejections.rejected(self.keys.command, self.last_error)
             return
         self._command_time = self.plant.time
         self.last_command_stamp = self._command.stamp
@@ -252,7 +257,7 @@ class SimulatedRobot:
         except (disturbance.DisturbanceError, PlantError, bus.PayloadTooLarge) as exc:
             self.pushes_rejected += 1
             self.last_error = f"push rejected: {exc}"
-            log.warning(self.last_error)
+            self.rejections.rejected(self.keys.disturb, self.last_error)
             return
         self.pushes_applied += 1
         log.info("applied push %s at t=%.3f s", disturbance.kind(push), self.plant.time)
@@ -322,7 +327,7 @@ def run_sim(
     """
     flag = stop if stop is not None else bus.StopFlag().install()
     sim = SimulatedRobot(settings)
-    keys = bus.Keys(settings.robot)
+    keys = sim.keys
     inbox = _Inbox()
     period = settings.dt / settings.time_scale
     queries: deque[zenoh.Query] = deque(maxlen=64)
@@ -358,6 +363,7 @@ def run_sim(
                 state_pub.put(codec.encode_state(state))
                 steps += 1
                 now = time.monotonic()
+                sim.rejections.flush(now)
                 if queries or now >= next_facts:
                     data = json.dumps(sim.facts()).encode()
                     while queries:
@@ -374,6 +380,7 @@ def run_sim(
                 elif delay > 0:
                     flag.wait(delay)
             facts_pub.put(json.dumps(sim.facts()).encode())
+            sim.rejections.flush(final=True)
         finally:
             token.undeclare()
             queryable.undeclare()

@@ -3,8 +3,11 @@
 Every process (learner service, executor daemon, simulated robot, demo, router) builds its
 ``zenoh.Config`` the same way: start from ``--config FILE.json5`` when given (else Zenoh's
 defaults), then apply ``--mode``, ``--connect``, ``--listen`` and the multicast-scouting switch
-on top. :func:`add_bus_arguments` adds those flags to a parser, :func:`options_from_args` reads
-them back, :func:`make_config` builds the configuration and :func:`open_session` opens it.
+on top, and the two settings ``pft`` changes from Zenoh's defaults (:func:`bus_defaults`: the
+receive limit, and shared memory off) unless the file sets them itself.
+:func:`add_bus_arguments` adds those flags to a parser, :func:`options_from_args` reads them
+back, :func:`make_config` builds the configuration and :func:`open_session` opens it.
+:class:`RejectionLog` keeps a burst of rejected payloads from flooding a process's log.
 
 Key expressions (DESIGN.md), for a robot name such as ``athlete``:
 
@@ -23,6 +26,21 @@ key                    from -> to                   payload
 
 Every receiver checks the payload size against :data:`PAYLOAD_CAPS` before decoding, so a
 runaway publisher cannot make a controller parse megabytes at its control rate.
+
+**Oversized messages** (measured with Zenoh 1.10 on loopback, ``tests/test_oversize.py``).
+Two limits stand in a large payload's way. (1) A payload over its topic's cap but within the
+transport's limit (:func:`max_message_size`: the largest cap + 1 MiB = 17 MiB) is delivered
+and rejected by the receiver before decoding, its reason on the executor's status
+(``extra.tube_rejected``: "tube payload of 16777217 bytes exceeds the cap of 16777216 bytes").
+(2) A larger message (20 MiB, say) never reaches the application: the receiving Zenoh
+reassembles its fragments only up to the limit, then drops the message and discards its
+remaining fragments (logged by Zenoh at TRACE level only: "Defragmentation buffer full").
+The link stays up, nothing reconnects, the session's liveliness tokens stay declared, and the
+next message is delivered as usual; the receiver buffers at most the limit, once. The
+application sees nothing, so nothing of it is counted or reported on a status. A ``pft
+router`` has the same limit, so behind one such a message is dropped at the router already.
+Zenoh's shared memory is off (:func:`bus_defaults`), so a large payload travels the link
+like any other.
 """
 
 from __future__ import annotations
@@ -30,6 +48,8 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import logging
+import math
 import re
 import signal
 import socket
@@ -211,6 +231,84 @@ def check_payload_size(topic: str, size: int) -> None:
         raise PayloadTooLarge(topic, size, cap)
 
 
+@dataclass
+class _Burst:
+    """The rejections on one key since its last log line."""
+
+    logged_at: float
+    level: int
+    more: int = 0
+    last: str = ""
+
+
+class RejectionLog:
+    """Log lines of rejected payloads, limited per key so that a burst cannot flood the log.
+
+    The first rejection on a key is logged in full (``KEY: MESSAGE``). While rejections keep
+    coming on that key, at most one summary line follows per ``period``: ``N more rejected on
+    KEY in the last 1.0 s; last: MESSAGE``. A key without a rejection for a whole period starts
+    afresh: its next rejection is logged in full again. Counts and reasons for a status are the
+    caller's to keep; this only decides what reaches the log. Call it from one thread.
+
+    Args:
+        logger: where the lines go.
+        period: shortest time between two lines of one key [s], > 0.
+    """
+
+    def __init__(self, logger: logging.Logger, period: float = 1.0) -> None:
+        if not (math.isfinite(period) and period > 0):
+            raise ValueError(f"rejection log period {period!r} s: must be a positive number")
+        self.logger = logger
+        self.period = float(period)
+        self._bursts: dict[str, _Burst] = {}
+
+    def rejected(
+        self, key: str, message: str, level: int = logging.WARNING, now: float | None = None
+    ) -> None:
+        """Note one rejected payload on ``key`` and log it now, later or in a summary.
+
+        Args:
+            key: the key expression the payload came on.
+            message: why it was rejected.
+            level: the logging level of its line.
+            now: ``time.monotonic()`` [s] (now when None).
+        """
+        now = time.monotonic() if now is None else now
+        self.flush(now)
+        burst = self._bursts.get(key)
+        if burst is None:
+            self._bursts[key] = _Burst(logged_at=now, level=level)
+            self.logger.log(level, "%s: %s", key, message)
+            return
+        burst.more += 1
+        burst.last = message
+        burst.level = max(burst.level, level)
+
+    def flush(self, now: float | None = None, final: bool = False) -> None:
+        """Write the summaries that are due (every pending one when ``final``).
+
+        Args:
+            now: ``time.monotonic()`` [s] (now when None).
+            final: the caller stops: summarise every key with rejections not yet logged.
+        """
+        now = time.monotonic() if now is None else now
+        for key, burst in list(self._bursts.items()):
+            if now - burst.logged_at < self.period and not final:
+                continue
+            if burst.more == 0:
+                del self._bursts[key]  # a quiet period: the next one is logged in full
+                continue
+            self.logger.log(
+                burst.level,
+                "%d more rejected on %s in the last %.1f s; last: %s",
+                burst.more,
+                key,
+                now - burst.logged_at,
+                burst.last,
+            )
+            self._bursts[key] = _Burst(logged_at=now, level=logging.NOTSET)
+
+
 @dataclass(frozen=True)
 class BusOptions:
     """How a process joins the bus; every field left at its default keeps the file's value.
@@ -284,8 +382,9 @@ def validate_endpoint(endpoint: str, where: str = "endpoint") -> str:
 
 
 MAX_MESSAGE_KEY: Final = "transport/link/rx/max_message_size"
-ZENOH_DEFAULT_MAX_MESSAGE: Final = 1 << 30
-"""Zenoh's own receive limit for one reassembled message [bytes] (1 GiB)."""
+"""Zenoh's receive limit for one reassembled message [bytes] (Zenoh's default: 1 GiB)."""
+SHARED_MEMORY_KEY: Final = "transport/shared_memory/enabled"
+"""Zenoh's shared-memory transport switch (Zenoh's default: on)."""
 
 
 def max_message_size() -> int:
@@ -295,6 +394,57 @@ def max_message_size() -> int:
     it before it is reassembled, so a runaway peer cannot make a process buffer a gigabyte.
     """
     return max(PAYLOAD_CAPS.values()) + _MiB
+
+
+def bus_defaults() -> dict[str, object]:
+    """The Zenoh settings ``pft`` changes from Zenoh's defaults, by configuration key.
+
+    - :data:`MAX_MESSAGE_KEY`: :func:`max_message_size` (Zenoh's is 1 GiB).
+    - :data:`SHARED_MEMORY_KEY`: off. With it on (Zenoh's default), a payload over 3 KiB put to
+      a process on the same host travels through the sender's 16 MiB shared-memory pool, which
+      the receiver maps on first use and keeps mapped, with the sender's 1.25 MiB metadata
+      segment, for the rest of its life, also after the sender exits (eclipse-zenoh/zenoh
+      issue 2787). Measured with Zenoh 1.10: the executor daemon's resident memory grew by
+      19-22 MiB for every process that ever put it a tube (19.4 MiB at the soak's first tube
+      switch), and never shrank. ``pft``'s only payloads over 3 KiB are tubes; over loopback
+      TCP instead, a 172 kB tube took 0.5 ms longer (median) to arrive and be validated.
+    """
+    return {MAX_MESSAGE_KEY: max_message_size(), SHARED_MEMORY_KEY: False}
+
+
+def shared_memory_kib(pid: int | str = "self") -> int:
+    """The resident memory of a process mapped from ``/dev/shm`` [KiB] (Linux ``smaps``).
+
+    Zenoh's shared memory lives there; with :func:`bus_defaults` a ``pft`` process maps none.
+
+    Args:
+        pid: the process id ("self": this process).
+    """
+    total = 0
+    shared = False
+    with open(f"/proc/{pid}/smaps", encoding="utf-8", errors="replace") as f:
+        for line in f:
+            fields = line.split()
+            if fields and "-" in fields[0]:  # a mapping's first line: range perms ... [path]
+                shared = len(fields) > 5 and fields[5].startswith("/dev/shm/")
+            elif shared and fields and fields[0] == "Rss:":
+                total += int(fields[1])
+    return total
+
+
+_OWN_SETTING: Final = {MAX_MESSAGE_KEY: "max_message_size", SHARED_MEMORY_KEY: "shared_memory"}
+"""The member a configuration file names to keep its own value of a :func:`bus_defaults` key."""
+
+
+_JSON5_STRING_OR_COMMENT = re.compile(
+    r"(\"(?:\\.|[^\"\\])*\"|'(?:\\.|[^'\\])*')|//[^\n]*|/\*.*?\*/", re.DOTALL
+)
+
+
+def _names_member(text: str, name: str) -> bool:
+    """Whether the JSON5 ``text`` has an object member ``name`` (comments ignored)."""
+    code = _JSON5_STRING_OR_COMMENT.sub(lambda m: m.group(1) or " ", text)
+    return re.search(rf"""(?:^|[{{,\s])(["']?){re.escape(name)}\1\s*:""", code) is not None
 
 
 def _insert(config: zenoh.Config, key: str, value: object) -> None:
@@ -316,13 +466,15 @@ def make_config(options: BusOptions) -> zenoh.Config:
     Raises:
         BusConfigError: the file is missing or malformed, or an override is invalid.
     """
+    text = ""
     if options.config_file is not None:
         path = Path(options.config_file)
         if not path.is_file():
             raise BusConfigError(str(path), "Zenoh configuration file not found")
         try:
             config = zenoh.Config.from_file(str(path))
-        except zenoh.ZError as exc:
+            text = path.read_text(encoding="utf-8")
+        except (zenoh.ZError, OSError, UnicodeDecodeError) as exc:
             raise BusConfigError(str(path), f"not a valid Zenoh configuration: {exc}") from exc
     else:
         config = zenoh.Config()
@@ -344,9 +496,9 @@ def make_config(options: BusOptions) -> zenoh.Config:
             raise BusConfigError("connect-timeout", f"{timeout} s must be >= 0, or -1 (forever)")
         _insert(config, "connect/timeout_ms", -1 if timeout < 0 else int(timeout * 1000))
         _insert(config, "connect/retry", {"period_init_ms": 100, "period_max_ms": 1000})
-    # a configuration file that sets its own receive limit keeps it
-    if json.loads(config.get_json(MAX_MESSAGE_KEY)) == ZENOH_DEFAULT_MAX_MESSAGE:
-        _insert(config, MAX_MESSAGE_KEY, max_message_size())
+    for key, value in bus_defaults().items():  # a file that sets one itself keeps its own
+        if not _names_member(text, _OWN_SETTING[key]):
+            _insert(config, key, value)
     return config
 
 

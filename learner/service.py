@@ -17,7 +17,9 @@ Payload bytes are those of :func:`learner.tube.tube_to_json`, encoding
 ``application/json;pft.tube/1``. The service declares the liveliness token
 ``pft/alive/<robot>/learner`` once its first tube is published, so "alive" means "serving".
 Subscriber and queryable callbacks only hand data to the service loop; nothing is computed
-inside a Zenoh callback.
+inside a Zenoh callback. Rejected environments and failed queries reach the log rate-limited
+per key (:class:`learner.bus.RejectionLog`): the first of a burst in full, then at most one
+summary line a second.
 """
 
 from __future__ import annotations
@@ -209,6 +211,9 @@ class LearnerService:
         self.tube_bytes: bytes | None = None
         self.adaptations = 0
         self.last_error: str | None = None
+        self.keys = bus.Keys(settings.robot)
+        self.rejections = bus.RejectionLog(log)
+        """The log lines of rejected environments and failed queries, limited per key."""
 
     def adapt(self, env: Environment) -> bytes:
         """Make the tube for ``env``, make it current, and return its payload.
@@ -237,11 +242,12 @@ class LearnerService:
         """Adapt to an environment payload; returns the new tube payload, or None on error."""
         try:
             bus.check_payload_size("environment", len(payload))
-            env = environment_from_json(payload, f"pft/{self.settings.robot}/environment")
+            env = environment_from_json(payload, self.keys.environment)
             return self.adapt(env)
         except LearnerError as exc:
             self.last_error = str(exc)
-            log.error("environment rejected, the current tube stays: %s", exc)
+            reason = f"environment rejected, the current tube stays: {exc}"
+            self.rejections.rejected(self.keys.environment, reason, logging.ERROR)
             return None
 
     def answer(self, label: str | None, payload: bytes | None) -> bytes:
@@ -275,7 +281,8 @@ def _serve_query(service: LearnerService, key: str, query: zenoh.Query) -> None:
         data = service.answer(label, payload)
     except LearnerError as exc:
         query.reply_err(str(exc))
-        log.warning("query %s answered with an error: %s", query.selector, exc)
+        reason = f"query {query.selector} answered with an error: {exc}"
+        service.rejections.rejected(f"queries on {key}", reason)
     else:
         query.reply(key, data, encoding=zenoh.Encoding(TUBE_ENCODING))
     finally:
@@ -332,7 +339,9 @@ def run_learner(
                         publisher.put(tube)
                 while inbox.queries and not flag.is_set():
                     _serve_query(service, keys.tube, inbox.queries.popleft())
+                service.rejections.flush()
                 inbox.wake.wait(0.1)
+            service.rejections.flush(final=True)
         finally:
             if token is not None:
                 token.undeclare()

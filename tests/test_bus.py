@@ -188,3 +188,90 @@ def test_transport_refuses_messages_beyond_every_payload_cap(tmp_path):
     own.write_text("{transport: {link: {rx: {max_message_size: 4096}}}}")
     config = bus.make_config(bus.BusOptions(config_file=own))
     assert json.loads(config.get_json(bus.MAX_MESSAGE_KEY)) == 4096
+
+
+def _setting(config: zenoh.Config, key: str) -> object:
+    return json.loads(config.get_json(key))
+
+
+@pytest.mark.parametrize(
+    ("text", "shared_memory", "max_message"),
+    [
+        ("{}", False, 17 * 1024 * 1024),
+        # a file that names a setting keeps its own value (also one equal to Zenoh's default)
+        ('{"transport": {"shared_memory": {"enabled": true}}}', True, 17 * 1024 * 1024),
+        ("{transport: {shared_memory: {mode: 'init'}}}", True, 17 * 1024 * 1024),
+        ("{transport: {link: {rx: {max_message_size: 1073741824}}}}", False, 1 << 30),
+        # a setting named in a comment or inside a string is not set
+        ("// shared_memory: {enabled: true}\n/* max_message_size: 9 */ {}", False, 17 * 2**20),
+        ('{metadata: {note: "shared_memory: 1"}}', False, 17 * 1024 * 1024),
+        # "enabled" elsewhere is not shared memory's
+        ("{scouting: {multicast: {enabled: false}}}", False, 17 * 1024 * 1024),
+    ],
+)
+def test_bus_defaults_unless_the_file_sets_its_own(tmp_path, text, shared_memory, max_message):
+    assert bus.bus_defaults() == {
+        bus.MAX_MESSAGE_KEY: bus.max_message_size(),
+        bus.SHARED_MEMORY_KEY: False,
+    }
+    path = tmp_path / "zenoh.json5"
+    path.write_text(text)
+    config = bus.make_config(bus.BusOptions(config_file=path))
+    assert _setting(config, bus.SHARED_MEMORY_KEY) is shared_memory
+    assert _setting(config, bus.MAX_MESSAGE_KEY) == max_message
+
+
+_RECEIVER = """
+import json, sys, threading
+from pathlib import Path
+from learner import bus
+got = threading.Event()
+seen = []
+def on(sample):
+    seen.append(len(sample.payload.to_bytes()))
+    if len(seen) == 3:
+        got.set()
+config = Path(sys.argv[2]) if sys.argv[2] else None
+options = bus.BusOptions(config_file=config, mode="client", multicast=False,
+                         connect=("tcp/127.0.0.1:" + sys.argv[1],), connect_timeout=10.0)
+with bus.open_session(options) as session:
+    sub = session.declare_subscriber("pft/test/big", on)
+    token = session.liveliness().declare_token("pft/alive/test/robot")
+    ok = got.wait(20.0)
+    print(json.dumps({"ok": ok, "seen": seen, "kib": bus.shared_memory_kib()}))
+"""
+
+
+@pytest.mark.parametrize("shared_memory", [False, True])
+def test_a_large_payload_from_a_local_sender_maps_no_shared_memory(tmp_path, shared_memory):
+    """With Zenoh's shared memory on, the receiver maps the sender's pool (>= 16 MiB, locked)."""
+    config = None
+    if shared_memory:  # Zenoh's default, kept by a file that names it
+        config = tmp_path / "shm.json5"
+        config.write_text("{transport: {shared_memory: {enabled: true}}}")
+    port = bus.free_tcp_port()
+    router = bus.BusOptions(
+        config_file=config, mode="router", listen=(f"tcp/127.0.0.1:{port}",), multicast=False
+    )
+    with bus.open_session(router) as session:
+        receiver = subprocess.Popen(
+            [sys.executable, "-c", _RECEIVER, str(port), str(config or "")],
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        try:
+            assert bus.wait_alive(session, "test", ["robot"], timeout=20.0) == set()
+            for k in range(3):  # 30 kB each: over Zenoh's 3 KiB shared-memory threshold
+                session.put("pft/test/big", bytes([k]) * 30_000)
+                time.sleep(0.3)
+            out, _ = receiver.communicate(timeout=30.0)
+        finally:
+            if receiver.poll() is None:
+                receiver.kill()
+                receiver.wait()
+    report = json.loads(out)
+    assert report["ok"] and report["seen"] == [30_000] * 3, report
+    if shared_memory:
+        assert report["kib"] >= 16 * 1024, report
+    else:
+        assert report["kib"] == 0, report

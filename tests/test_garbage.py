@@ -14,7 +14,8 @@ test, the executor following the tube. The daemon subscribes to ``pft/<robot>/st
    learner's liveliness token flaps 25 times a second: the control loop keeps its rate (at
    least 45 commands in every second, 99 % of the states answered within a period, none more
    than 150 ms apart, no braking for want of a state: garbage must not displace the robot's
-   states), never sends a command outside the limits, and keeps its tube.
+   states), never sends a command outside the limits, and keeps its tube. Its log holds a few
+   lines per key, not one per payload (:class:`learner.bus.RejectionLog`).
 """
 
 import json
@@ -117,6 +118,7 @@ def test_garbage_at_high_rate_keeps_the_control_loop_running_within_limits(scene
         after = rec.newest_status()
         code, took = fleet.stop("executor")
         assert code == 0 and took < 2.0
+        log_lines = [line for line in fleet.log("executor").splitlines() if "rejected" in line]
     sent = json.loads(report.read_text())
     assert sent["puts"] == int(RATE * SECONDS)
     assert sent["end"] - sent["start"] < 1.2 * SECONDS
@@ -148,12 +150,15 @@ def test_garbage_at_high_rate_keeps_the_control_loop_running_within_limits(scene
     check = fn.check_commands(rec.command_list(t0, t_end), robot.limits)
     assert check.within_limits(), check.worst
     assert check.stamps_backwards == 0
+    # the log: per key the first rejection, then at most one summary a second (and one at exit)
+    assert len(log_lines) <= 2 * (2 + SECONDS + 2), log_lines
     print(
         f"FIGURE garbage: {sent['puts']} malformed payloads in {sent['end'] - sent['start']:.1f} s "
         f"({len(sent['kinds']) - 1} kinds, the learner's token flipped "
         f"{sent['kinds'].get('alive: learner token flipped', 0)} times), states rejected "
         f"{after.extra['states_rejected'] - before.extra['states_rejected']}, tubes rejected "
-        f"{after.extra['tubes_rejected'] - before.extra['tubes_rejected']}; commands per 1-s "
+        f"{after.extra['tubes_rejected'] - before.extra['tubes_rejected']} "
+        f"({len(log_lines)} log lines); commands per 1-s "
         f"window {min(hz)}-{max(hz)}, state-to-command p99 {p99:.1f} ms, largest gap "
         f"{1e3 * gap:.0f} ms, modes {sorted(modes)}"
     )
