@@ -50,6 +50,9 @@ class ExecutorConfig:
             radius, so that a solution within OSQP's tolerance is still inside.
         w_track: weight of the tube-mean tracking term (Mahalanobis distance squared over
             chi2_3(alpha), summed over nodes).
+        w_brake: weight of the tool's stopping point after the horizon (its squared
+            Mahalanobis distance over chi2_3(alpha), as one node of ``w_track``; see
+            :class:`executor.objectives.BrakingObjective`); 0 turns it off.
         tube_rows_off: the tube rows are switched off while the tool is more than this many
             tube radii from the mean (thrown far out, the tracking term alone brings it back;
             the rows come back on as it approaches).
@@ -68,9 +71,12 @@ class ExecutorConfig:
         clock_speed_fraction: the clock also slows where the tube's mean runs faster than
             this fraction of the speed the tool can surely reach (``sigma_min(J)`` times the
             tool chain's smallest velocity limit); 0 turns that off.
-        clock_lag: the servos' lag behind their commands [s]: the clock also slows where the
+        servo_lag: the servos' lag behind their commands [s]. The clock slows where the
             tube's mean moves so fast that the tool would trail it by more than half the
-            tube's radius in its narrowest direction; 0 turns that off.
+            tube's radius in its narrowest direction (0 turns that off), and a joint moving
+            at v travels about ``v * servo_lag`` beyond its braking distance before it stops
+            (the stopping points of :class:`executor.objectives.BrakingObjective` and of the
+            clock, :mod:`executor.controller`).
         approach_speed: cruise speed of the straight approach to the tube's first node [m/s].
         approach_accel: acceleration of the straight approach [m/s^2].
         approach_tolerance: the approach ends when the tool's Mahalanobis distance to the first
@@ -97,9 +103,9 @@ class ExecutorConfig:
             configuration of the first tick.
         osqp_eps_abs: OSQP absolute tolerance.
         osqp_eps_rel: OSQP relative tolerance.
-        osqp_max_iter: OSQP iteration cap per tick. A capped solve whose primal residual is
-            at most ``osqp_accept_residual`` is used (its plan meets every row to that
-            tolerance; the next tick's warm start carries on); otherwise it counts as failed.
+        osqp_max_iter: OSQP iteration cap per tick. A capped solve whose iterate meets
+            every row's bounds to ``osqp_accept_residual`` is used (the next tick's warm start
+            carries on); otherwise it counts as failed.
         osqp_accept_residual: see ``osqp_max_iter`` (in the rows' units: rad, rad/s,
             rad/s^2, mm/s, tube radii).
         osqp_rho: OSQP's initial ADMM step size.
@@ -111,6 +117,7 @@ class ExecutorConfig:
     tube_faces: int = 12
     tube_margin: float = 0.02
     w_track: float = 1.0
+    w_brake: float = 30.0
     track_huber: float = 1.0
     tube_rows_off: float = 2.0
     w_acc: float = 0.1
@@ -121,7 +128,7 @@ class ExecutorConfig:
     slack_penalty: float = 20.0
     clock_full_speed: float = 0.8
     clock_speed_fraction: float = 0.7
-    clock_lag: float = 0.05
+    servo_lag: float = 0.05
     approach_speed: float = 0.1
     approach_accel: float = 0.2
     approach_tolerance: float = 0.5
@@ -168,11 +175,12 @@ class ExecutorConfig:
             "w_base",
             "w_base_vel",
             "w_posture_approach",
+            "w_brake",
             "grasp_timeout",
             "approach_stall_time",
             "stance_gain",
             "clock_speed_fraction",
-            "clock_lag",
+            "servo_lag",
             "reach_margin",
             "unreachable_time",
             "osqp_eps_rel",

@@ -19,10 +19,16 @@ joint path planned by CasADi (:mod:`executor.planner`). Once the tool is within
 The clock advances by ``rate * dt / tube.dt`` steps per tick, ``rate`` 1 while the tool's
 Mahalanobis distance d is below ``clock_full_speed * r``, falling linearly to 0 at the radius r
 and 0 outside (and below 1 where the tube's mean would outrun the tool, see
-``clock_speed_fraction`` and ``clock_lag``): a pushed robot (``recovering``) first returns to
-the tube where it left it, then carries on, with no catch-up lunge. The horizon's nodes sample
-the tube ahead at the same rate. At the last step, inside, the mode is ``done`` (the robot keeps
-holding the last node).
+``clock_speed_fraction`` and ``servo_lag``): a pushed robot (``recovering``) first returns to
+the tube where it left it, then carries on, with no catch-up lunge. d is the larger of the
+tool's distance and that of the point where the tool would stop if the tool chain braked now
+(from its velocity relative to the feed-forward, at the acceleration limits, behind the servos'
+lag): a tool that comes back fast does not restart the clock as it crosses into the tube, only
+once it can stop inside. The horizon's nodes sample the tube ahead at the same rate, and the
+joint velocities that carry the tool along with those samples (the least-squares inverse of
+the tool chain's Jacobian, :data:`FEED_FORWARD_DAMPING`) are the feed-forward that the QP's
+velocity term is measured from (``HorizonProblem.v_track``). At the last step, inside, the mode
+is ``done`` (the robot keeps holding the last node).
 
 **Gripper.** It follows the tube's contact schedule, but closes only when the tool is within
 ``grasp_tolerance`` of the object (the point of the tube's environment nearest to the tube
@@ -58,6 +64,7 @@ import pinocchio as pin
 
 from executor import safety
 from executor.config import ExecutorConfig
+from executor.constraints.stance import stance_velocity_target
 from executor.errors import (
     CovarianceError,
     NonFiniteError,
@@ -81,6 +88,11 @@ QUATERNION_TOL = 1e-3
 
 TUBE_FRAMES = ("world",)
 """Tube frames the executor runs (the robot model's world frame)."""
+
+FEED_FORWARD_DAMPING = 0.01
+"""Damping lambda of the feed-forward's least-squares inverse [m]: a tool velocity along a
+direction where the tool chain's Jacobian has singular value sigma is followed with the gain
+``sigma^2 / (sigma^2 + lambda^2)`` (near a singularity, less than fully)."""
 
 
 def _first_bad(values: FloatArray) -> list[int]:
@@ -369,6 +381,11 @@ class Executor:
         self._gripper = False
         self._clock = 0.0
         self._rate = 0.0
+        self._ff_now = np.zeros(s.n_tool)  # the feed-forward of the last tick's first interval
+        self._v_max_tool = s.v_max[s.tool]
+        self._v_tool_min = float(np.min(self._v_max_tool))
+        self._lag_rate = self._lag_rates()
+        self._stop_gain = 1.0 / (2.0 * s.a_max[s.tool])
         self._mode: Mode = "idle"
         self._last_error: str | None = None
         self._approach: _StraightApproach | None = None
@@ -399,6 +416,10 @@ class Executor:
             last_error=None,
         )
         self._n_joints = s.n_joints
+        # SVD (U, singular values, V^T) of the tool chain's Jacobian at this tick's state
+        self._chain_svd: tuple[FloatArray, FloatArray, FloatArray] = np.linalg.svd(
+            np.zeros((TASK_DIM, s.n_tool)), full_matrices=False
+        )
 
     # -- public ------------------------------------------------------------------------------
 
@@ -456,6 +477,7 @@ class Executor:
         data = tube if isinstance(tube, TubeData) else check_tube(tube)
         old_mode = self._mode
         self._tube = data
+        self._lag_rate = self._lag_rates()
         self._last_error = None
         self._unreachable_reason = None
         self._checked_reach = False
@@ -510,7 +532,8 @@ class Executor:
         if self._v_cmd is None:
             self._v_cmd = np.clip(v0[s.joint_v], -s.v_max, s.v_max)
         v_ref = self._v_cmd
-        obs = self.mpc.observe(q0)
+        obs = self.mpc.observe(q0, check=False)  # checked by _check_state
+        self._chain_svd = np.linalg.svd(self.mpc.tool_jacobian()[:, s.tool_v], full_matrices=False)
         first = self._anchors is None
         if first:
             self._anchors = obs.stance_positions.copy()
@@ -653,8 +676,10 @@ class Executor:
                 problem = self._approach_problem(q0, obs, v_ref)
                 return problem, d0
         # tracking, recovering, done
+        # the tool now, and where it would stop: the clock waits for both to be inside
         d = tube.mahalanobis(obs.tool_position, self._clock)
-        rate = min(self._clock_rate(d), self._speed_rate())
+        d_stop = self._stopping_distance(obs, v_ref, d)
+        rate = min(self._clock_rate(max(d, d_stop)), self._speed_rate())
         step_rate = cfg.dt / tube.dt
         new_clock = min(self._clock + rate * step_rate, tube.n_steps - 1.0)
         new_clock = self._grasp_gate(obs, new_clock)
@@ -670,16 +695,45 @@ class Executor:
         self._watch_stuck(d, v_ref)
         if self._mode == "unreachable":
             return None, d
-        steps = self._clock + rate * step_rate * np.arange(1, n + 1, dtype=np.float64)
+        # the clock now (node 0) and at the nodes
+        steps = self._clock + rate * step_rate * np.arange(n + 1, dtype=np.float64)
         if self._grasp_pending():
             steps = np.minimum(steps, float(tube.contact_onset(self._clock)))
         means, covs = tube.sample(steps)
         # far outside, no plan can be in the tube at the first nodes anyway: the tube rows are
         # switched off and the (Huber) tracking term alone brings the tool back
         far = d > cfg.tube_rows_off * radius
-        problem = self._problem(q0, obs, v_ref, means, covs, not far, None)
+        problem = self._problem(q0, obs, v_ref, means, covs[1:], not far, None)
         problem.track_scale = min(1.0, cfg.track_huber * radius / max(d, 1e-12))
         return problem, d
+
+    def _stopping_distance(self, obs: Observation, v_ref: FloatArray, d: float) -> float:
+        """Mahalanobis distance of where the tool would stop if the tool chain braked now.
+
+        Each tool-chain joint brakes from its velocity relative to the last feed-forward
+        (``v = v_ref - b``) at its acceleration limit behind the servo's lag, over
+        ``v |v| / (2 a_max) + servo_lag v``; the displacements are mapped by the tool chain's
+        Jacobian at the measured configuration. The distance is a norm, so it is at most
+        ``d + sigma_max(J) |travel| / sigma_min(Sigma)``; when that bound cannot slow the
+        clock (the usual case while tracking) it is returned instead of the exact value.
+
+        Args:
+            obs: the measured kinematics.
+            v_ref: the last command's joint velocities [rad/s], shape (n_joints,).
+            d: the tool's own Mahalanobis distance now.
+        """
+        rel = v_ref[self.structure.tool] - self._ff_now
+        stop = rel * (np.abs(rel) * self._stop_gain + self.config.servo_lag)
+        u, sv, vt = self._chain_svd
+        tube = self._tube
+        k = min(max(math.floor(self._clock), 0), tube.n_steps - 2)
+        # an interpolated covariance's smallest eigenvalue is at least its ends' smaller one
+        sigma = min(float(tube.sigma_min[k]), float(tube.sigma_min[k + 1]))
+        bound = d + float(sv[0] * np.linalg.norm(stop)) / sigma
+        if bound <= self.config.clock_full_speed * self.config.radius:
+            return bound
+        point = obs.tool_position + (u * sv) @ (vt @ stop)
+        return tube.mahalanobis(point, self._clock)
 
     def _clock_rate(self, d: float) -> float:
         r, full = self.config.radius, self.config.clock_full_speed
@@ -695,8 +749,8 @@ class Executor:
         Two limits over the steps the horizon spans: (1) the tool can surely move at
         ``sigma_min(J) * min(v_max)`` in any direction (J: the tool Jacobian w.r.t. the tool
         chain at the measured configuration), and the mean may use ``clock_speed_fraction``
-        of that; (2) a servo lags its command by about ``clock_lag``, so at speed v the tool
-        trails by ``v * clock_lag``, which must stay within half the tube's radius in its
+        of that; (2) a servo lags its command by about ``servo_lag``, so at speed v the tool
+        trails by ``v * servo_lag``, which must stay within half the tube's radius in its
         narrowest direction (``0.5 r sigma_min(Sigma)``). Where the demonstrations moved
         faster than that, the robot performs that part of the motion more slowly.
         """
@@ -705,22 +759,27 @@ class Executor:
         last = min(math.floor(self._clock + cfg.horizon * cfg.dt / tube.dt) + 1, tube.n_steps - 1)
         if last <= first:
             return 1.0
-        speed = tube.speed[first:last]
-        rate = 1.0
-        if cfg.clock_lag > 0.0:
-            # keep the servos' lag behind the reference within half the tube's radius
-            allowed = 0.5 * cfg.radius * tube.sigma_min[first:last] / cfg.clock_lag
-            with np.errstate(divide="ignore"):
-                rate = min(rate, float(np.min(np.where(speed > 0, allowed / speed, np.inf))))
+        # (2), precomputed per step by _lag_rates
+        rate = min(1.0, float(self._lag_rate[first:last].min()))
         frac = cfg.clock_speed_fraction
-        top = float(speed.max())
+        top = float(tube.speed[first:last].max())
         if frac > 0.0 and top > 0.0:
-            jac = self.mpc.tool_jacobian()[:, self.structure.tool_v]
-            sure = float(np.linalg.svd(jac, compute_uv=False)[-1]) * float(
-                np.min(self.structure.v_max[self.structure.tool])
-            )
+            sure = float(self._chain_svd[1][-1]) * self._v_tool_min
             rate = min(rate, frac * sure / top)
-        return min(1.0, rate)
+        return rate
+
+    def _lag_rates(self) -> FloatArray:
+        """Per tube step, the clock rate that keeps the servos' lag within half the radius.
+
+        ``0.5 r sigma_min / (servo_lag * speed)`` (see :meth:`_speed_rate`), infinite where
+        the mean stands still or ``servo_lag`` is 0; shape (n_steps - 1,).
+        """
+        tube, lag = self._tube, self.config.servo_lag
+        allowed = 0.5 * self.config.radius * tube.sigma_min[:-1]
+        moving = tube.speed * lag
+        out: FloatArray = np.full(tube.speed.shape, np.inf)
+        np.divide(allowed, moving, out=out, where=moving > 0.0)
+        return out
 
     def _watch_stuck(self, d: float, v_ref: FloatArray) -> None:
         """Declare the tube unreachable when the tool stays outside, at rest, no closer."""
@@ -749,7 +808,18 @@ class Executor:
         tube_active: bool,
         joint_path: FloatArray | None,
     ) -> HorizonProblem:
-        """The horizon problem; ``joint_path`` (N, nq) overrides the posture targets."""
+        """The horizon problem.
+
+        Args:
+            q0: measured configuration, shape (nq,).
+            obs: its kinematics.
+            v_ref: the last command's joint velocities [rad/s], shape (n_joints,).
+            means: the reference now and at the nodes [m], shape (N + 1, 3).
+            covs: the covariances at the nodes [m^2], shape (N, 3, 3).
+            tube_active: False switches the tube rows off.
+            joint_path: planned configurations at the nodes, shape (N, nq), overriding the
+                posture targets; None for the posture.
+        """
         cfg, s = self.config, self.structure
         posture = self._posture if self._posture is not None else q0
         n = cfg.horizon
@@ -768,8 +838,8 @@ class Executor:
             base_target = pin.difference(self._model, q0, base_goal)[: s.n_base]
         else:
             base_target = np.zeros(0)
-        from executor.constraints.stance import stance_velocity_target
-
+        v_track = self._track_velocity(means)
+        self._ff_now = v_track[0]
         anchors = self._anchors if self._anchors is not None else obs.stance_positions
         stance_v = stance_velocity_target(
             obs.stance_positions, anchors, cfg.stance_gain, cfg.stance_max_speed
@@ -777,7 +847,7 @@ class Executor:
         return HorizonProblem(
             q0=q0,
             v_ref=v_ref,
-            means=means,
+            means=means[1:],
             covariances=covs,
             tube_active=tube_active,
             posture_tool=posture_tool,
@@ -785,7 +855,22 @@ class Executor:
             base_target=base_target,
             stance_velocity=stance_v,
             w_posture=w_post,
+            v_track=v_track,
         )
+
+    def _track_velocity(self, means: FloatArray) -> FloatArray:
+        """Tool-chain joint velocities that move the tool with the reference, shape (N, n_tool).
+
+        The reference's velocity over each interval, ``(means[k] - means[k-1]) / dt``, mapped
+        by the damped least-squares inverse ``J^T (J J^T + lambda^2 I)^-1`` of the tool
+        chain's Jacobian at the measured configuration (:data:`FEED_FORWARD_DAMPING`), and
+        clipped to the velocity limits [rad/s].
+        """
+        u, sv, vt = self._chain_svd
+        vel = (means[1:] - means[:-1]) / self.config.dt  # (N, 3) [m/s]
+        out: FloatArray = ((vel @ u) * (sv / (sv * sv + FEED_FORWARD_DAMPING**2))) @ vt
+        v_max = self._v_max_tool
+        return np.minimum(np.maximum(out, -v_max), v_max)
 
     # -- approach ------------------------------------------------------------------------------
 
@@ -831,11 +916,11 @@ class Executor:
                     f"unreachable: the approach stalled {dist:.3f} m from the tube's first node"
                 )
                 return None
-        times = self._approach_t + cfg.dt * np.arange(1, n + 1, dtype=np.float64)
+        times = self._approach_t + cfg.dt * np.arange(n + 1, dtype=np.float64)  # now, nodes
         covs = np.repeat(tube.covariance[0][None], n, axis=0)
         if self._plan is not None:
             means = self._plan.tool_at(times)
-            path = self._plan.q_at(times)
+            path = self._plan.q_at(times[1:])
             return self._problem(q0, obs, v_ref, means, covs, False, path)
         if self._approach is None:
             return None

@@ -478,12 +478,8 @@ def _shove(settings: DemoSettings) -> disturbance.JointImpulse:
     import robot_models
 
     robot = robot_models.load(settings.robot)
-    model = robot.model
-    frame = model.frames[robot.frame_id(robot.tool_frame)]
     names = list(robot.limits.names)
-    chain = [str(model.names[j]) for j in model.supports[frame.parentJoint]]
-    chain = [n for n in chain if n in names]  # the actuated joints, base to tool
-    picks = [names.index(n) for n in chain[1:3]]
+    picks = robot.chain_joints(robot.tool_frame)[1:3]  # the actuated joints, base to tool
     sign = 1.0 if np.random.default_rng([settings.seed, 23]).random() < 0.5 else -1.0
     v_max = np.asarray(robot.limits.v_max)
     return disturbance.JointImpulse(

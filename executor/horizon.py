@@ -194,19 +194,16 @@ class RobotStructure:
             return int(model.getFrameId(name))
 
         tool_frame = frame(robot.tool_frame)
-        tool_joint = int(model.frames[tool_frame].parentJoint)
-        support = set(int(j) for j in model.supports[tool_joint])
-        tool = np.array([i for i, j in enumerate(jids) if j in support], dtype=np.int64)
-        other = np.array([i for i, j in enumerate(jids) if j not in support], dtype=np.int64)
+        tool = np.array(sorted(robot.chain_joints(robot.tool_frame)), dtype=np.int64)
+        other = np.setdiff1d(np.arange(len(jids), dtype=np.int64), tool)
         if tool.size == 0:
             raise RobotModelUnsupported(robot.tool_frame, "no actuated joint moves the tool")
         stance = np.array([frame(n) for n in robot.stance_frames], dtype=np.int64)
         tool_pos = {int(i): k for k, i in enumerate(tool)}
         other_pos = {int(i): k for k, i in enumerate(other)}
         st_tool, st_other = [], []
-        for fid in stance:
-            sup = set(int(j) for j in model.supports[int(model.frames[int(fid)].parentJoint)])
-            members = [i for i, j in enumerate(jids) if j in sup]
+        for name in robot.stance_frames:
+            members = sorted(robot.chain_joints(name))
             st_tool.append(np.array([tool_pos[i] for i in members if i in tool_pos], np.int64))
             st_other.append(np.array([other_pos[i] for i in members if i in other_pos], np.int64))
         chain = [jids[int(i)] for i in tool]
@@ -314,17 +311,22 @@ class Layout:
         """Times of the nodes k * dt, k = 1..N [s], shape (N,)."""
         return self.dt * np.arange(1, self.horizon + 1, dtype=np.float64)
 
-    def tangent(self, x: FloatArray, structure: RobotStructure) -> FloatArray:
+    def tangent(
+        self, x: FloatArray, structure: RobotStructure, out: FloatArray | None = None
+    ) -> FloatArray:
         """Tangent displacements of every node from q0, shape (N, nv).
 
         Args:
             x: decision vector, shape (n,).
             structure: the robot's structure (for the v indices).
+            out: an array of shape (N, nv) to write into (its columns of the joints not
+                moved by x must be zero), or None for a new one.
 
         Returns:
             Row k-1 is node k's displacement in Pinocchio's v layout.
         """
-        out = np.zeros((self.horizon, structure.nv))
+        if out is None:
+            out = np.zeros((self.horizon, structure.nv))
         out[:, structure.tool_v] = self.tool_block(x)
         t = self.node_times[:, None]
         if self.n_base:
@@ -358,6 +360,10 @@ class HorizonProblem:
         track_scale: multiplier of the tracking weight and of the slack penalty this tick
             (the Huber reweighting of :class:`executor.objectives.TrackingObjective`), in
             (0, 1].
+        v_track: tool-chain joint velocities that carry the tool along with the horizon's
+            means over each interval [rad/s], shape (N, n_tool): the velocity term of
+            :class:`executor.objectives.SmoothnessObjective` penalises the deviation from
+            them. None: from zero (the joints' own speed is penalised).
     """
 
     q0: FloatArray
@@ -371,6 +377,7 @@ class HorizonProblem:
     stance_velocity: FloatArray
     w_posture: float
     track_scale: float = 1.0
+    v_track: FloatArray | None = None
     _chol_inv: FloatArray | None = None
 
     def precision_factors(self) -> FloatArray:
@@ -401,6 +408,12 @@ class Linearization:
             shape (n_stance, 3, n_other).
         stance_jac: the stance frames' full translational Jacobians at q0, shape
             (n_stance, 3, nv) (the three blocks above are its columns).
+        stop_position: the tool's stopping point after the horizon at ``x_bar`` (see
+            :class:`executor.objectives.BrakingObjective`) [m], shape (3,); None: the last
+            node's linearisation stands in for it.
+        stop_jac_joints: the tool Jacobian at the stopping configuration w.r.t. the
+            tool-chain joints, shape (3, n_tool).
+        stop_jac_base: ... w.r.t. the base tangent, shape (3, n_base).
     """
 
     x_bar: FloatArray
@@ -411,6 +424,9 @@ class Linearization:
     stance_jac_tool: FloatArray
     stance_jac_other: FloatArray
     stance_jac: FloatArray
+    stop_position: FloatArray | None = None
+    stop_jac_joints: FloatArray | None = None
+    stop_jac_base: FloatArray | None = None
 
     def predicted_tool(self, x: FloatArray, layout: Layout) -> FloatArray:
         """The linearised tool position at every node for a decision vector ``x`` [m].

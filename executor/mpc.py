@@ -10,13 +10,13 @@ stance Jacobians, once) and then :meth:`TubeMPC.solve` with the tick's
    last node extrapolated at constant velocity; the base twist and other velocities kept), is
    the linearisation point ``x_bar`` and OSQP's warm start. Without a previous solution (first
    tick, after a failure) ``x_bar`` is the joints' braking profile.
-2. **Linearise.** At every node, ``q_bar_k = integrate(q0, tangent_k(x_bar))`` and one
-   ``pin.computeFrameJacobian`` give the tool position and its Jacobian (LOCAL_WORLD_ALIGNED)
-   with respect to the tool-chain joints and the base. This is the one place that calls
-   Pinocchio directly, with a ``pin.Data`` of its own: the horizon's configurations are
-   integrated from a measured one that :class:`robot_models.Kinematics` has already checked,
-   and that class's per-update check (finite numbers, unit quaternion) costs more than the
-   kinematics itself, ten times a tick.
+2. **Linearise.** At every node, ``q_bar_k = integrate(q0, tangent_k(x_bar))`` gives the tool
+   position and its Jacobian (LOCAL_WORLD_ALIGNED) with respect to the tool-chain joints and
+   the base, from :meth:`robot_models.Kinematics.frame_kinematics_at` (the tool's chain only,
+   unchecked: the measured configuration was checked once, and checking each node's would
+   cost more than its kinematics), so the one :class:`robot_models.Kinematics` of the MPC owns
+   every Pinocchio data. An eleventh point, the stopping configuration of the last node
+   (:class:`executor.objectives.BrakingObjective`), linearises the tool's stopping point.
 3. **Update and solve** the fixed-pattern QP (:mod:`executor.qp`) built from the constraint
    terms (:mod:`executor.constraints`) and the objectives (:mod:`executor.objectives`).
 
@@ -30,7 +30,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 
 from executor.config import ExecutorConfig
 from executor.constraints import (
@@ -42,6 +41,7 @@ from executor.constraints import (
 from executor.constraints.constraint import ConstraintTerm, FloatArray
 from executor.horizon import HorizonProblem, Layout, Linearization, RobotStructure
 from executor.objectives import (
+    BrakingObjective,
     ObjectiveTerm,
     PostureObjective,
     SlackObjective,
@@ -120,8 +120,12 @@ class TubeMPC:
             StanceConstraint(s, self.layout),
             self.tube,
         ]
+        self.braking = BrakingObjective(
+            s, self.layout, config.w_brake, config.chi2, config.servo_lag
+        )
         self.objective_terms: list[ObjectiveTerm] = [
             TrackingObjective(self.layout, config.w_track, config.chi2),
+            self.braking,
             SmoothnessObjective(s, self.layout, config.w_acc, config.w_vel, config.w_base_vel),
             PostureObjective(s, self.layout, config.w_base),
             SlackObjective(self.layout, config.slack_penalty),
@@ -143,33 +147,34 @@ class TubeMPC:
             accept_residual=config.osqp_accept_residual,
         )
         self._tool_name = robot.tool_frame
-        self._tool_id = int(s.tool_frame)
-        # The horizon's own Pinocchio data (see linearize); everything measured goes through
-        # the robot_models.Kinematics above.
-        self._data = robot.create_data()
         self._stance_names = tuple(robot.stance_frames)
         self._tool_cols = s.tool_v
+        self._tangents = np.zeros((config.horizon + 1, s.nv))  # linearize's, rewritten per tick
         self._obs: Observation | None = None
         self._stance_jac: FloatArray = np.zeros((s.n_stance, 3, s.nv))
         self._plan: FloatArray | None = None
         self._failures = 0
         self.last_problem: HorizonProblem | None = None
         """The horizon problem of the last solve (for the benchmark and the reference)."""
-        self._model = robot.model
 
     # -- kinematics ------------------------------------------------------------------------
 
-    def observe(self, q0: FloatArray) -> Observation:
+    def observe(self, q0: FloatArray, *, check: bool = True) -> Observation:
         """Forward kinematics and stance Jacobians at the measured configuration.
 
         Args:
-            q0: configuration, shape (nq,), already validated.
+            q0: configuration, shape (nq,).
+            check: validate ``q0`` (:meth:`robot_models.Kinematics.update`); the controller,
+                which has checked the state already, passes False.
 
         Returns:
             The tool and stance frame positions.
+
+        Raises:
+            robot_models.errors.ConfigurationError: for a malformed ``q0`` when ``check``.
         """
         kin = self.kin
-        kin.update(q0)
+        kin.update(q0, check=check)
         tool = kin.position(self._tool_name)
         stance = np.zeros((self.structure.n_stance, 3))
         jac = np.empty_like(self._stance_jac)  # a new array: old linearisations keep theirs
@@ -207,24 +212,22 @@ class TubeMPC:
         s, lay = self.structure, self.layout
         if self._obs is None or not np.array_equal(self._obs.q0, problem.q0):
             self.observe(problem.q0)
-        tangents = lay.tangent(x_bar, s)
-        horizon = lay.horizon
-        pos = np.empty((horizon, 3))
-        jac = np.empty((horizon, 3, s.nv))
-        model, data, fid = self._model, self._data, self._tool_id
-        frame = pin.LOCAL_WORLD_ALIGNED
-        for k in range(horizon):
-            qk = pin.integrate(model, problem.q0, tangents[k])
-            jac[k] = pin.computeFrameJacobian(model, data, qk, fid, frame)[:3]
-            pos[k] = data.oMf[fid].translation
+        tangents = self._tangents  # the nodes, then the stopping point
+        lay.tangent(x_bar, s, out=tangents[:-1])
+        tangents[-1] = tangents[-2]
+        tangents[-1, self._tool_cols] += self.braking.stop_displacement(x_bar, problem.v_track)
+        pos, jac = self.kin.frame_kinematics_at(problem.q0, tangents, self._tool_name, check=False)
         jt = jac[:, :, self._tool_cols]
         jb = jac[:, :, : s.n_base]
         sj = self._stance_jac
         return Linearization(
             x_bar=x_bar,
-            tool_position=pos,
-            tool_jac_joints=jt,
-            tool_jac_base=jb,
+            tool_position=pos[:-1],
+            tool_jac_joints=jt[:-1],
+            tool_jac_base=jb[:-1],
+            stop_position=pos[-1],
+            stop_jac_joints=jt[-1],
+            stop_jac_base=jb[-1],
             stance_jac_base=sj[:, :, : s.n_base],
             stance_jac_tool=sj[:, :, s.tool_v],
             stance_jac_other=sj[:, :, s.other_v],

@@ -13,9 +13,29 @@ OSQP minimises ``1/2 x^T P x + q^T x``; a term ``w |D x - b|^2`` contributes
   measured distance d, the iteratively reweighted least-squares form of the Huber loss at
   the current point. A tool thrown far out is then pulled back with a bounded effort instead of
   a quadratic one, which keeps the QP's solution off its acceleration limits (and OSQP fast).
+- :class:`BrakingObjective`: ``w_brake`` times the same squared distance for the point where
+  the tool would stop if it braked at the horizon's end, ``p_N + J_N C (v_N - b_N)``: joint j,
+  moving at ``v`` relative to the feed-forward ``b``, stops within ``v^2 / (2 a_max) + lag |v|
+  <= c_j |v|`` with ``c_j = v_max_j / (2 a_max_j) + lag`` (``C = diag(c)``, ``lag`` the
+  servos' lag ``servo_lag``; ATHLETE's limb: 0.30 s, the Panda's 0.12 to 0.20 s: its servo
+  lag is most of it). Ten nodes at 20 ms see 0.2 s ahead, less than the time a joint needs to stop
+  from speed, so a tool coming back from a push at speed only starts to brake once the tube is
+  within the horizon, and then crosses it and leaves on the other side; this term is the cost
+  of what comes after the horizon, and makes the return brake in time (ATHLETE, seed 0, trial
+  12, a large joint impulse: without the term the tool came back at 0.86 m/s, crossed the tube
+  and left it again for 44 ticks; with it the tool came in at 0.47 m/s and stayed).
 - :class:`SmoothnessObjective`: ``w_acc`` times the squared joint accelerations [rad/s^2]
   plus ``w_vel`` times the squared joint velocities [rad/s], over every node, plus ``w_base_vel``
-  times the squared base twist.
+  times the squared base twist. The tool chain's velocities are measured from
+  ``HorizonProblem.v_track``, the velocities that carry the tool along with the tube's mean
+  (the controller's feed-forward). A velocity term towards zero fights the tube's own motion:
+  in a one-dimensional model of a mean moving at speed c in a direction of standard deviation
+  sigma, the plan's steady lag is ``2 w c sigma^2 chi2_3(alpha) / (w_track dt (N + 1))`` (w:
+  the velocity weight in that direction's units), so in standard deviations it grows with
+  sigma. On the Panda's box-to-platform tubes (6 mm along the motion, 36 to 55 mm across it)
+  that lag reached 2.3 standard deviations across the motion and took the undisturbed tool out
+  of the tube (seed 0, trial 36: largest Mahalanobis distance 2.95, the radius is 2.80); with
+  the feed-forward the largest was 1.06.
 - :class:`PostureObjective`: ``w_posture`` times the squared distance of the joints from their
   posture targets [rad] at every node, plus ``w_base`` times that of the base from its posture
   (tangent displacement [m, rad]). It settles the redundancy of the tool chain (six joints for
@@ -121,6 +141,7 @@ class TrackingObjective(ObjectiveTerm):
             self._node_cols[k - 1] = c
             rows.append(c[iu])
             cols.append(c[ju])
+        self._flat_cols = self._node_cols.ravel()
         super().__init__(layout.n, np.concatenate(rows), np.concatenate(cols))
 
     def jacobians(self, lin: Linearization) -> FloatArray:
@@ -134,20 +155,112 @@ class TrackingObjective(ObjectiveTerm):
 
     def compute(self, problem: HorizonProblem, lin: Linearization) -> Objective:
         """``P_k = 2 w J_k^T M_k J_k``, ``q_k = 2 w J_k^T M_k e_k``, ``M = Sigma^-1 / r^2``."""
-        lay = self.layout
         jac = self.jacobians(lin)
         chol_inv = problem.precision_factors()
-        m = np.swapaxes(chol_inv, 1, 2) @ chol_inv / self.chi2  # (N, 3, 3)
         x_bar = lin.x_bar[self._node_cols]  # (N, width)
         e = lin.tool_position - problem.means - np.einsum("kij,kj->ki", jac, x_bar)
-        mj = m @ jac
-        w = self.weight * problem.track_scale
-        hess = 2.0 * w * np.swapaxes(jac, 1, 2) @ mj  # (N, width, width)
-        grad = 2.0 * w * np.einsum("kij,ki->kj", mj, e)  # (N, width)
+        # J^T M J = (L^-1 J)^T (L^-1 J) with M = L^-T L^-1 / r^2
+        lj = chol_inv @ jac  # (N, 3, width)
+        le = np.einsum("kij,kj->ki", chol_inv, e)  # (N, 3)
+        w = 2.0 * self.weight * problem.track_scale / self.chi2
+        hess = np.swapaxes(lj, 1, 2) @ lj  # (N, width, width)
+        grad = np.einsum("kij,ki->kj", lj, le)  # (N, width)
+        # the base columns are shared by every node: bincount sums them
+        q = np.bincount(self._flat_cols, weights=w * grad.ravel(), minlength=self.layout.n)
+        q_out = np.asarray(q, dtype=np.float64)  # (bincount of float weights: no copy)
+        return Objective(self.block(w * hess[:, self._iu, self._ju].ravel()), q_out)
+
+
+class BrakingObjective(ObjectiveTerm):
+    """Keep the tool's stopping point after the horizon near the tube mean.
+
+    The residual is ``L_N^-1 (p_N + J_N C (v_N - b_N) - mu_N) / r`` with ``v_N = (dq_N -
+    dq_{N-1}) / dt`` the tool chain's velocity over the last interval, ``b_N`` its
+    feed-forward (``HorizonProblem.v_track``, zero when None), ``C = diag(v_max / (2 a_max) +
+    lag)`` and ``J_N`` the linearised tool Jacobian; weighted by ``w_brake * track_scale`` like
+    the tracking term (so far outside the tube it is a Huber loss as well).
+
+    Args:
+        structure: the robot's structure (the tool chain's limits).
+        layout: the decision vector's layout.
+        weight: ``w_brake``.
+        chi2: ``r^2 = chi2_3(alpha)``.
+        lag: the servos' lag behind their commands (``ExecutorConfig.servo_lag``) [s].
+    """
+
+    name = "braking"
+
+    def __init__(
+        self,
+        structure: RobotStructure,
+        layout: Layout,
+        weight: float,
+        chi2: float,
+        lag: float = 0.0,
+    ) -> None:
+        self.layout = layout
+        self.weight = float(weight)
+        self.chi2 = float(chi2)
+        t = structure.tool
+        self.stop_time = structure.v_max[t] / (2.0 * structure.a_max[t]) + float(lag)
+        """``c``: per tool-chain joint, a bound on its stopping distance per unit speed [s]."""
+        n_t, horizon = layout.n_tool, layout.horizon
+        self._cols = np.array(
+            [layout.tool_col(horizon - 1, j) for j in range(n_t)]
+            + [layout.tool_col(horizon, j) for j in range(n_t)]
+            + list(range(layout.nu.start, layout.nu.stop)),
+            dtype=np.int64,
+        )
+        self._iu, self._ju = np.triu_indices(self._cols.size)
+        super().__init__(layout.n, self._cols[self._iu], self._cols[self._ju])
+        # the stopping point's rows are [J_t | J_t | J_b] times these, on columns
+        # (dq_{N-1}, dq_N, nu): -c / dt, 1 + c / dt, and the last node's time
+        k = self.stop_time / layout.dt
+        self._scale = np.concatenate(
+            [-k, 1.0 + k, np.full(layout.n_base, layout.horizon * layout.dt)]
+        )
+
+    def stop_displacement(self, x: FloatArray, v_track: FloatArray | None) -> FloatArray:
+        """The tool chain's travel after the horizon, ``C (v_N - b_N)`` [rad], shape (n_tool,).
+
+        Args:
+            x: a decision vector, shape (n,).
+            v_track: the feed-forward (``HorizonProblem.v_track``), shape (N, n_tool), or None.
+        """
+        d = self.layout.tool_block(x)
+        v = (d[-1] - d[-2]) / self.layout.dt
+        if v_track is not None:
+            v = v - v_track[-1]
+        out: FloatArray = self.stop_time * v
+        return out
+
+    def compute(self, problem: HorizonProblem, lin: Linearization) -> Objective:
+        """``P = 2 w D^T M D``, ``q = 2 w D^T M e`` for the stopping point ``D x + e``.
+
+        The stopping point is linearised at ``x_bar``'s own stopping configuration when the
+        linearisation has it (:attr:`Linearization.stop_position`), else at the last node's.
+        """
+        lay = self.layout
+        if (
+            lin.stop_position is not None
+            and lin.stop_jac_joints is not None
+            and lin.stop_jac_base is not None
+        ):
+            p_bar, jt, jb = lin.stop_position, lin.stop_jac_joints, lin.stop_jac_base
+        else:
+            jt, jb = lin.tool_jac_joints[-1], lin.tool_jac_base[-1]
+            p_bar = lin.tool_position[-1] + jt @ self.stop_displacement(lin.x_bar, problem.v_track)
+        # p_stop(x) = p_bar + d (x - x_bar) on the columns, d = [J_t | J_t | J_b] diag(scale)
+        # (the feed-forward's share of the stopping travel is constant)
+        jac = np.concatenate([jt, jt, jb], axis=1)
+        chol_inv = problem.precision_factors()[-1]
+        ld = (chol_inv @ jac) * self._scale  # L^-1 d
+        e = p_bar - problem.means[-1] - jac @ (self._scale * lin.x_bar[self._cols])
+        w = 2.0 * self.weight * problem.track_scale / self.chi2
+        hess = w * (ld.T @ ld)
         q = np.zeros(lay.n)
-        np.add.at(q, self._node_cols.ravel(), grad.ravel())
-        data = hess[:, self._iu, self._ju].ravel()
-        return Objective(self.block(data), q)
+        q[self._cols] = w * (ld.T @ (chol_inv @ e))
+        return Objective(self.block(hess[self._iu, self._ju]), q)
 
 
 class SmoothnessObjective(ObjectiveTerm):
@@ -198,14 +311,26 @@ class SmoothnessObjective(ObjectiveTerm):
         self._data = data
         self._data.setflags(write=False)
         self._w_acc = float(w_acc)
+        self._w_vel = float(w_vel)
 
     def compute(self, problem: HorizonProblem, lin: Linearization) -> Objective:
-        """Constant Hessian; the linear part from the horizon's starting velocities."""
+        """Constant Hessian; the linear part from the starting and the feed-forward velocities.
+
+        The velocity residual of node k is ``(dq_k - dq_{k-1}) / dt - b_k`` with
+        ``b = problem.v_track`` (zero when None); its gradient with respect to ``dq_k`` is
+        ``2 w_vel (r_k - r_{k+1}) / dt``, so ``b`` enters the linear part as
+        ``-2 w_vel (b_k - b_{k+1}) / dt`` (``b_{N+1} = 0``).
+        """
         lay, s = self.layout, self.structure
         dt = lay.dt
         # a_1 = dq_1 / dt^2 - v_ref / dt: the residual's offset sits on node 1's rows
         q = (-2.0 * self._w_acc / dt) * (self._acc_first_t @ problem.v_ref[s.tool])
         q[lay.omega] += -2.0 * self._w_acc * problem.v_ref[s.other] / dt**2
+        if problem.v_track is not None:
+            b = np.asarray(problem.v_track, dtype=np.float64)
+            g = b.copy()
+            g[:-1] -= b[1:]
+            q[: lay.horizon * lay.n_tool] -= (2.0 * self._w_vel / dt) * g.ravel()
         return Objective(self.block(self._data), q)
 
 

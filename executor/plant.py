@@ -270,7 +270,7 @@ class Plant:
         self._names = list(lim.names)
         self._index = {n: i for i, n in enumerate(self._names)}
         self._stance = tuple(robot.stance_frames) if robot.floating_base else ()
-        self._tool_chain = _chain_columns(robot, robot.tool_frame)
+        self._tool_chain = robot.chain_joints(robot.tool_frame)
         self.reset(q0, box=box, platform=platform, box_height=box_height)
 
     # ------------------------------------------------------------------ state
@@ -695,19 +695,3 @@ def _point(value: FloatArray, what: str) -> FloatArray:
     if p.shape != (3,) or not np.all(np.isfinite(p)):
         raise PlantError(f"{what} must be 3 finite numbers [m], got {value!r}")
     return p
-
-
-def _chain_columns(robot: Robot, frame: str) -> list[int]:
-    """Joint indices (0..n_joints-1) of the joints between the base and ``frame``."""
-    model = robot.model
-    joint = int(model.frames[robot.frame_id(frame)].parentJoint)
-    offset = robot.joint_slice_v.start
-    columns: list[int] = []
-    while joint > 0:
-        jm = model.joints[joint]
-        for k in range(jm.nv):
-            col = jm.idx_v + k - offset
-            if 0 <= col < robot.n_joints:
-                columns.append(col)
-        joint = int(model.parents[joint])
-    return sorted(columns)

@@ -13,10 +13,11 @@ computed once; an update is then a ``numpy.bincount`` per matrix.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Final
 
 import numpy as np
 import osqp
@@ -30,6 +31,26 @@ from executor.objectives import ObjectiveTerm
 _SOLVED = {"solved", "solved inaccurate"}
 _CAPPED = {"maximum iterations reached", "run time limit reached"}
 
+UPDATABLE_SETTINGS: Final = (
+    "alpha",
+    "check_termination",
+    "delta",
+    "eps_abs",
+    "eps_dual_inf",
+    "eps_prim_inf",
+    "eps_rel",
+    "max_iter",
+    "polish_refine_iter",
+    "polishing",
+    "rho",
+    "scaled_termination",
+    "time_limit",
+    "verbose",
+    "warm_starting",
+)
+"""OSQP settings that :meth:`QP.update_settings` may change once OSQP is set up (the others,
+e.g. ``scaling``, ``sigma`` or ``adaptive_rho``, shape the factorisation made at setup)."""
+
 
 @dataclass(frozen=True)
 class QPSolution:
@@ -37,17 +58,21 @@ class QPSolution:
 
     Attributes:
         found: True when the solution can be used: OSQP reports it solved (to tolerance, or
-            inaccurately), or it stopped at its iteration or time cap with a primal residual
-            of at most ``accept_residual`` (a plan that meets every row to that tolerance,
-            not yet optimal; the next tick's warm start carries on from it).
+            inaccurately), or it stopped at its iteration or time cap with an iterate that
+            meets every row's bounds to ``accept_residual`` (a plan within the limits, not
+            yet optimal; the next tick's warm start carries on from it).
         x: primal solution, shape (n,) (OSQP's last iterate when not found).
         y: dual solution, shape (m,).
         status: OSQP's status text.
         iterations: ADMM iterations.
         solve_time: OSQP's update and solve time [s].
         objective: ``1/2 x^T P x + q^T x`` at x.
-        primal_residual: OSQP's primal residual (largest row violation) at x.
+        primal_residual: OSQP's primal residual ``|A x - z|_inf`` (the ADMM consensus; for
+            a capped solve it can be much larger than the rows' actual violation).
         optimal: True only when OSQP reports the problem solved to tolerance.
+        violation: the largest violation of a row's bounds at x, ``max(A x - u, l - A x,
+            0)`` in the rows' units, for a capped solve (NaN otherwise: OSQP's tolerances
+            bound it).
     """
 
     found: bool
@@ -59,6 +84,7 @@ class QPSolution:
     objective: float
     primal_residual: float = 0.0
     optimal: bool = False
+    violation: float = math.nan
 
 
 def _csc_map(
@@ -115,6 +141,7 @@ class QP:
         self._a_indices, self._a_indptr, self._a_map, self._a_nnz = _csc_map(
             a_rows, a_cols, (self.m, self.n)
         )
+        self._a_cols = np.repeat(np.arange(self.n, dtype=np.int64), np.diff(self._a_indptr))
         p_rows = np.concatenate([o.rows for o in self.objectives] + [np.zeros(0, np.int64)])
         p_cols = np.concatenate([o.cols for o in self.objectives] + [np.zeros(0, np.int64)])
         # keep every diagonal entry in the pattern: OSQP adds sigma there, and a term may
@@ -134,6 +161,36 @@ class QP:
         """True once OSQP has been set up (after the first solve)."""
         return self._solver is not None
 
+    def update_settings(self, **settings: Any) -> None:
+        """Change OSQP settings from the next solve on (e.g. ``max_iter=1``, ``eps_abs=1e-5``).
+
+        Before the first solve the values are kept for OSQP's setup (which checks them:
+        a bad value raises :class:`SolverSetupError` there); after it they go to
+        ``OSQP.update_settings`` at once. :attr:`settings` holds what was given.
+
+        Args:
+            **settings: names of :data:`UPDATABLE_SETTINGS` and their values.
+
+        Raises:
+            SolverSetupError: for a name not in :data:`UPDATABLE_SETTINGS` (the message lists
+                them), or a value OSQP refuses (e.g. ``max_iter=0``); the settings in force
+                are then unchanged.
+        """
+        unknown = sorted(set(settings) - set(UPDATABLE_SETTINGS))
+        if unknown:
+            raise SolverSetupError(
+                f"OSQP settings {unknown} cannot be updated; updatable: {list(UPDATABLE_SETTINGS)}"
+            )
+        if self._solver is not None:
+            current = self._solver.settings
+            previous = {k: getattr(current, k) for k in settings}
+            try:
+                self._solver.update_settings(**settings)
+            except (ValueError, TypeError, osqp.OSQPException) as exc:
+                self._solver.update_settings(**previous)
+                raise SolverSetupError(f"OSQP refused the settings {settings}: {exc}") from exc
+        self.settings.update(settings)
+
     def assemble(
         self, problem: HorizonProblem, lin: Linearization
     ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
@@ -146,14 +203,16 @@ class QP:
         obj = [o.compute(problem, lin) for o in self.objectives]
         p_data = np.concatenate([t.P.data for t in obj] + [self._p_diag_zeros])
         px = np.bincount(self._p_map, weights=p_data, minlength=self._p_nnz)
-        q = np.sum([t.q for t in obj], axis=0) if obj else np.zeros(self.n)
+        q = np.zeros(self.n)
+        for t in obj:
+            q += t.q
         cons = [c.compute(problem, lin) for c in self.constraints]
         a_data = np.concatenate([t.A.data for t in cons])
         ax = np.bincount(self._a_map, weights=a_data, minlength=self._a_nnz)
-        lower = np.concatenate([t.l for t in cons]).astype(np.float64)
-        upper = np.concatenate([t.u for t in cons]).astype(np.float64)
-        q_out = np.asarray(q, dtype=np.float64)
-        return px.astype(np.float64), q_out, ax.astype(np.float64), lower, upper
+        lower = np.concatenate([t.l for t in cons], dtype=np.float64)
+        upper = np.concatenate([t.u for t in cons], dtype=np.float64)
+        # (bincount of float weights is float: no copies)
+        return np.asarray(px, np.float64), q, np.asarray(ax, np.float64), lower, upper
 
     def matrices(self, px: FloatArray, ax: FloatArray) -> tuple[sp.csc_matrix, sp.csc_matrix]:
         """The Hessian (upper triangle) and constraint matrix for given storage values."""
@@ -196,12 +255,15 @@ class QP:
         elapsed = time.perf_counter() - t0
         status = str(result.info.status)
         prim = float(result.info.prim_res)
-        found = status in _SOLVED or (
-            status in _CAPPED and np.isfinite(prim) and prim <= self.accept_residual
-        )
+        x = np.array(result.x, dtype=np.float64)
+        found = status in _SOLVED
+        violation = math.nan
+        if status in _CAPPED:
+            violation = self.violation(ax, x, lower, upper)
+            found = violation <= self.accept_residual
         return QPSolution(
             found=found,
-            x=np.array(result.x, dtype=np.float64),
+            x=x,
             y=np.array(result.y, dtype=np.float64),
             status=status,
             iterations=int(result.info.iter),
@@ -209,4 +271,24 @@ class QP:
             objective=float(result.info.obj_val),
             primal_residual=prim,
             optimal=status == "solved",
+            violation=violation,
         )
+
+    def violation(
+        self, ax: FloatArray, x: FloatArray, lower: FloatArray, upper: FloatArray
+    ) -> float:
+        """The largest violation of a row's bounds at ``x``, ``max(A x - u, l - A x, 0)``.
+
+        Args:
+            ax: the constraint matrix's values in OSQP's storage order (see :meth:`assemble`).
+            x: the point, shape (n,).
+            lower: the rows' lower bounds, shape (m,).
+            upper: the rows' upper bounds, shape (m,).
+
+        Returns:
+            The violation in the rows' units; infinite when ``x`` is not finite.
+        """
+        if not np.all(np.isfinite(x)):
+            return math.inf
+        rows = np.bincount(self._a_indices, weights=ax * x[self._a_cols], minlength=self.m)
+        return float(max(0.0, np.max(rows - upper), np.max(lower - rows)))

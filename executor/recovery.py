@@ -25,7 +25,9 @@ start of each slice) until the executor's measured distance reaches the target o
 about their velocity limits: a tool force whose admittance rate is
 :attr:`RecoveryConfig.force_factor` times the most affected joint's velocity limit; impulses of
 ``v_max`` on one to three tool-limb joints (on all of them in the ``large`` class), each in the
-sense that moves the tool along the push's random direction; a horizontal chassis velocity
+sense that moves the tool along the push's random direction, leaving out of a slice a joint
+that it would carry past a position limit before its servo could stop it (a real joint's hard
+stop would take that push, :func:`impulse_overruns`); a horizontal chassis velocity
 whose stance-leg rates reach :attr:`RecoveryConfig.chassis_factor` (one half) of the most loaded
 leg joint's velocity limit (0.16-0.18 m/s for ATHLETE): the push's leg rates and the executor's
 add up, and a leg joint driven to its velocity limit can no longer keep its wheel still. The
@@ -54,6 +56,7 @@ from dataclasses import asdict, dataclass
 from typing import Any, Final
 
 import numpy as np
+from numpy.typing import NDArray
 from scipy.stats import chi2
 
 from executor.config import ExecutorConfig
@@ -61,6 +64,9 @@ from executor.disturbance import ChassisPush, Disturbance, JointImpulse, ToolFor
 from executor.errors import ExecutorError
 from executor.plant import Plant, PlantConfig
 from executor.state import Status
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
 
 SIZE_CLASSES: Final[dict[str, tuple[float, float]]] = {
     "none": (0.0, 0.0),
@@ -245,6 +251,8 @@ class TrialResult:
         undisturbed_outside: ticks outside the tube while tracking before any push (in a trial
             without a push: all of its ticks after the approach).
         outside_after_recovery: ticks outside the tube after the push's excursion was over.
+        re_exits: times the tool left the tube again after the push's excursion was over (the
+            spells those ticks fall into).
         tracking_ticks: ticks after the approach.
         max_limit_excess: largest joint position excess of the plant and the commands [rad].
         max_command_excess: largest command position excess [rad].
@@ -273,6 +281,7 @@ class TrialResult:
     recovery_time: float = 0.0
     undisturbed_outside: int = 0
     outside_after_recovery: int = 0
+    re_exits: int = 0
     tracking_ticks: int = 0
     max_limit_excess: float = 0.0
     max_command_excess: float = 0.0
@@ -331,7 +340,7 @@ class Context:
         self.demos = sim3d.generate(config.n_demos, config.seed, config.robot)
         self.boundary = math.sqrt(float(chi2.ppf(config.executor_config.alpha, 3)))
         names = list(self.robot.limits.names)
-        self.tool_joints = [names[c] for c in sim3d.tool_chain_columns(self.robot)]
+        self.tool_joints = [names[c] for c in self.robot.chain_joints(self.robot.tool_frame)]
         self.kinds = tuple(k for k in KINDS if k != "chassis_push" or self.robot.stance_frames)
 
 
@@ -364,6 +373,12 @@ class _Pusher:
     joint impulse pushes one to three random tool-limb joints (all of them in the ``large``
     class, or the other joints would hold the tool), each in the sense that moves the tool
     along the direction, at ``strength`` times its velocity limit.
+
+    A slice leaves out a joint that its impulse would carry past a position limit before the
+    servo could stop it (:func:`impulse_overruns`): on a real robot that joint meets its hard
+    stop, which the plant does not model (so that any excess the executor causes shows). On the
+    Panda, seed 0, trial 110, twenty slices of 1.57 rad/s on panda_joint6 walked it 0.19 rad
+    past its limit while every command stayed within the limits.
     """
 
     def __init__(
@@ -397,6 +412,7 @@ class _Pusher:
             sense = np.sign(plant.tool_force_rates(self.direction)[idx])
             sense[sense == 0.0] = 1.0
             dv = self.strength * sense * v_max[idx]
+            dv[impulse_overruns(plant, idx, dv)] = 0.0
             return JointImpulse(joints=self.joints, delta_v=tuple(float(x) for x in dv))
         if self.kind == "tool_force":
             rate = plant.tool_force_rates(self.direction)
@@ -409,6 +425,36 @@ class _Pusher:
         return ChassisPush(
             linear=(float(v[0]), float(v[1]), 0.0), angular=(0.0, 0.0, 0.0), duration=cfg.push_slice
         )
+
+
+def impulse_overruns(plant: Plant, joints: Sequence[int], delta_v: FloatArray) -> BoolArray:
+    """Which joints an impulse would carry past a position limit before their servos stop them.
+
+    A joint moving at ``v`` (its measured velocity plus the impulse, within the velocity
+    limit) travels ``v |v| / (2 a_max) + tau v`` before it stops: braking at its acceleration
+    limit behind the servo's lag ``tau`` (:attr:`PlantConfig.tau`).
+
+    Args:
+        plant: the plant (its state now).
+        joints: indices of the pushed joints into the robot's joints, shape (k,).
+        delta_v: their impulses [rad/s], shape (k,).
+
+    Returns:
+        Shape (k,): True where that travel ends beyond the limit the joint moves towards.
+    """
+    robot = plant.robot
+    lim = robot.limits
+    idx = np.asarray(joints, dtype=np.int64)
+    state = plant.state
+    q = state.q[robot.joint_slice_q][idx]
+    v_max = np.asarray(lim.v_max)[idx]
+    v = np.clip(state.v[robot.joint_slice_v][idx] + np.asarray(delta_v), -v_max, v_max)
+    travel = v * (np.abs(v) / (2.0 * np.asarray(lim.a_max)[idx]) + plant.config.tau)
+    end = q + travel
+    up = (v > 0.0) & (end > np.asarray(lim.q_max)[idx])
+    down = (v < 0.0) & (end < np.asarray(lim.q_min)[idx])
+    out: BoolArray = up | down
+    return out
 
 
 def run_trial(
@@ -463,6 +509,7 @@ def run_trial(
     next_slice = 0.0
     peak = -math.inf
     left = False
+    was_inside = True
     status = None
     state = plant.state
     while plant.time < t_end:
@@ -510,6 +557,8 @@ def run_trial(
                     settled = True
             elif settled and not status.inside:
                 result.outside_after_recovery += 1
+                result.re_exits += int(was_inside)
+            was_inside = status.inside
         if on_tick is not None:
             on_tick(plant, status, push_started is not None and push_ended is None)
         over = pusher is None or push_ended is not None
@@ -598,7 +647,8 @@ def summarize(results: Sequence[TrialResult], by: str = "size") -> dict[str, dic
         recovery_time_max [s], reached_target (fraction of pushes that threw the tool to
         their target distance), peak_mahalanobis_min / median / max, max_limit_excess [rad],
         max_wheel_drift [m], decelerating_ticks, unhandled_failures, box_on_platform
-        (fraction), undisturbed_outside and outside_after_recovery (ticks)}.
+        (fraction), undisturbed_outside and outside_after_recovery (ticks), re_exits (spells
+        outside after recovery) and re_exit_trials (trials with one or more)}.
     """
     if by not in ("size", "kind"):
         raise RecoveryError(f"summaries are by 'size' or 'kind', not {by!r}")
@@ -632,6 +682,8 @@ def summarize(results: Sequence[TrialResult], by: str = "size") -> dict[str, dic
             "box_on_platform": sum(r.box_placed for r in rs) / n if n else math.nan,
             "undisturbed_outside": sum(r.undisturbed_outside for r in rs),
             "outside_after_recovery": sum(r.outside_after_recovery for r in rs),
+            "re_exits": sum(r.re_exits for r in rs),
+            "re_exit_trials": sum(r.re_exits > 0 for r in rs),
         }
     return out
 
@@ -670,6 +722,7 @@ TABLE_HEADER: Final = (
     "box placed",
     "outside undist.",
     "outside after",
+    "re-exits (trials)",
 )
 """Columns of :func:`table_rows`."""
 
@@ -698,6 +751,7 @@ def table_rows(summary: dict[str, dict[str, Any]]) -> list[list[object]]:
                 f"{100 * s['box_on_platform']:.1f} %",
                 s["undisturbed_outside"],
                 s["outside_after_recovery"],
+                f"{s['re_exits']} ({s['re_exit_trials']})",
             ]
         )
     return rows

@@ -11,6 +11,9 @@ approximation:
 - the tool position at every node from *nonlinear* forward kinematics, ``p(q0 (+) tangent_k)``,
   in the tracking cost and in the *true* ellipsoid constraints
   ``|L_k^-1 (p_k - mu_k)|^2 / r^2 <= (1 + s_k)^2`` (same slack meaning as the QP's rows);
+- the tool's stopping point after the horizon (:class:`executor.objectives.BrakingObjective`)
+  from forward kinematics at the stopping configuration, the last node's tangent plus
+  ``C (v_N - b_N)`` on the tool chain;
 - the stance frames' exact displacement over the first interval,
   ``p_i(q_1) - p_i(q0) = dt w_i``, for the QP's velocity rows ``J_i x = w_i``.
 
@@ -38,7 +41,12 @@ from executor.constraints import JointLimitConstraint
 from executor.constraints.constraint import OSQP_INFINITY, FloatArray
 from executor.errors import ReferenceSolveError, RobotModelUnsupported
 from executor.horizon import HorizonProblem, Layout, Linearization, RobotStructure
-from executor.objectives import PostureObjective, SlackObjective, SmoothnessObjective
+from executor.objectives import (
+    BrakingObjective,
+    PostureObjective,
+    SlackObjective,
+    SmoothnessObjective,
+)
 from robot_models import Robot
 
 _AXES = {
@@ -295,6 +303,7 @@ class ReferenceProgram:
         p_lq = ca.SX.sym("P", sparsity)
         q_lq = ca.SX.sym("q", n)
         w_stance = ca.SX.sym("w", 3, max(s.n_stance, 1))
+        b_last = ca.SX.sym("b", s.n_tool)  # the feed-forward of the last interval
         params = ca.vertcat(
             q0,
             ca.vec(means),
@@ -302,6 +311,7 @@ class ReferenceProgram:
             p_lq.nz[:],
             q_lq,
             ca.vec(w_stance),
+            b_last,
         )
         self._n_params = int(params.shape[0])
         radius = config.radius
@@ -318,6 +328,14 @@ class ReferenceProgram:
             uu = ca.dot(u, u)
             tool_cost = tool_cost + config.w_track * uu
             tube_g.append(uu - (1 + slack[k]) ** 2)
+        brake = BrakingObjective(s, lay, config.w_brake, config.chi2, config.servo_lag)
+        stop = ca.SX(tangents[-1])  # a copy: the last node keeps its own tangent
+        for j, iv in enumerate(s.tool_v):
+            v_last = (x[lay.tool_col(horizon, j)] - x[lay.tool_col(horizon - 1, j)]) / lay.dt
+            stop[int(iv)] += float(brake.stop_time[j]) * (v_last - b_last[j])
+        p_stop = self.kin.frame_position_tangent(s.tool_frame, q0, stop)
+        u_stop = ca.reshape(linv[:, horizon - 1], 3, 3) @ (p_stop - means[:, horizon - 1]) / radius
+        tool_cost = tool_cost + config.w_brake * ca.dot(u_stop, u_stop)
         full_p = p_lq + ca.triu(p_lq, False).T  # symmetric from the upper triangle
         cost = tool_cost + 0.5 * ca.dot(x, full_p @ x) + ca.dot(q_lq, x)
         stance_g = []
@@ -388,6 +406,7 @@ class ReferenceProgram:
         # CasADi reshapes column-major: column k of linv holds L_k^-1 in column-major order
         linv_cols = np.stack([m.T.ravel() for m in linv], axis=1)
         w = problem.stance_velocity.T if s.n_stance else np.zeros((3, 1))
+        b_last = np.zeros(s.n_tool) if problem.v_track is None else problem.v_track[-1]
         return np.concatenate(
             [
                 problem.q0,
@@ -396,6 +415,7 @@ class ReferenceProgram:
                 p_vals,
                 q_lin,
                 w.ravel(order="F"),
+                b_last,
             ]
         )
 

@@ -96,16 +96,12 @@ import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from learner.demonstration import EFFECTOR, Demonstration, Environment, FloatArray
 from learner.errors import LearnerError
 from learner.strokes import Recorder, carried_path, tremor
-
-if TYPE_CHECKING:
-    from robot_models import Robot
 
 LABEL = "box_to_platform"
 """The motion label of the demonstrations (the folder name of the set)."""
@@ -316,7 +312,7 @@ class Reach:
         self.robot = load(scene.robot)
         self.kin = Kinematics(self.robot)
         self.q_home = np.array(self.robot.configurations[scene.configuration], dtype=float)
-        self.columns = tool_chain_columns(self.robot)
+        self.columns = self.robot.chain_joints(self.robot.tool_frame)
         sq, sv = self.robot.joint_slice_q, self.robot.joint_slice_v
         self._q_index = np.arange(sq.start, sq.stop)[self.columns]
         self._v_index = np.arange(sv.start, sv.stop)[self.columns]
@@ -325,8 +321,8 @@ class Reach:
         self.upper = np.asarray(lim.q_max, dtype=float)[self.columns] - scene.ik_margin
         self.kin.update(self.q_home)
         self.home = np.array(self.kin.position(self.robot.tool_frame), dtype=float)
-        first = _chain_joints(self.robot, self.robot.tool_frame)[0]
-        self.shoulder = np.array(self.kin.position(str(self.robot.model.names[first])))
+        shoulder_joint = self.robot.limits.names[self.columns[0]]
+        self.shoulder = np.array(self.kin.position(shoulder_joint))
         self.base = np.array(self.q_home[:3] if self.robot.floating_base else np.zeros(3))
         self.wheels = np.array(
             [self.kin.position(f) for f in self.robot.stance_frames], dtype=float
@@ -672,29 +668,3 @@ def peak_speed(demo: Demonstration) -> float:
     """Largest effector speed between consecutive samples [m/s]."""
     d = np.linalg.norm(np.diff(demo.effector, axis=0), axis=1)
     return float(np.max(d / np.diff(demo.t)))
-
-
-def _chain_joints(robot: Robot, frame: str) -> list[int]:
-    """Pinocchio joint ids from the base to ``frame``'s parent joint, base first."""
-    model = robot.model
-    joint = int(model.frames[robot.frame_id(frame)].parentJoint)
-    chain: list[int] = []
-    while joint > 0:
-        if model.joints[joint].nv > 0 and model.joints[joint].shortname() != "JointModelFreeFlyer":
-            chain.append(joint)
-        joint = int(model.parents[joint])
-    return chain[::-1]
-
-
-def tool_chain_columns(robot: Robot) -> list[int]:
-    """Joint indices (0..n_joints-1) of the joints between the base and the tool frame.
-
-    For ATHLETE these are limb 1's six joints; for an arm, all of them.
-    """
-    model = robot.model
-    offset = robot.joint_slice_v.start
-    cols: list[int] = []
-    for j in _chain_joints(robot, robot.tool_frame):
-        jm = model.joints[j]
-        cols.extend(range(jm.idx_v - offset, jm.idx_v - offset + jm.nv))
-    return cols

@@ -9,6 +9,13 @@ need; they all refer to the configuration of the last update::
     p = kin.position("limb1_tool")           # (3,) [m], world frame
     J = kin.jacobian("limb1_tool")           # (3, nv): dp = J @ dv
 
+**Hot loops.** :meth:`update` checks its input (shape, finite numbers, unit quaternion), which
+costs more than the kinematics of a small arm. A controller that has already checked a state
+passes ``check=False``. :meth:`frame_kinematics_at` evaluates one frame at many configurations
+near a given one (an MPC horizon's linearisation points), along that frame's chain only, in a
+second Pinocchio data of the same object, so the state of the last :meth:`update` is left as
+it was.
+
 Jacobians are in Pinocchio's LOCAL_WORLD_ALIGNED convention: the rows are the frame origin's
 velocity (and, for :meth:`jacobian6`, the frame's angular velocity) in world axes; the columns
 follow the tangent vector v of :meth:`integrate` (for a floating base: base linear and angular
@@ -33,8 +40,10 @@ _QUAT_TOL: Final = 1e-6  # accepted | |quaternion| - 1 |
 class Kinematics:
     """Kinematics of one robot, with its own Pinocchio data.
 
-    Not thread-safe: give every thread its own instance. The constructor runs :meth:`update`
-    at the robot's default configuration, so every query is valid from the start.
+    It holds two ``pin.Data``: the one of the last :meth:`update`, which every query reads,
+    and a scratch one for :meth:`frame_kinematics_at`. Not thread-safe: give every thread its
+    own instance. The constructor runs :meth:`update` at the robot's default configuration, so
+    every query is valid from the start.
 
     Args:
         robot: the robot (its model is only read).
@@ -44,6 +53,7 @@ class Kinematics:
         self.robot = robot
         self._model = robot.model
         self._data = robot.create_data()
+        self._scratch = robot.create_data()  # frame_kinematics_at's, never read by queries
         self._ids: dict[str, int] = {}
         self._q = np.zeros(robot.nq)
         self._com_valid = False
@@ -94,21 +104,72 @@ class Kinematics:
                 )
         return arr
 
-    def update(self, q: ArrayLike) -> None:
+    def update(self, q: ArrayLike, *, check: bool = True) -> None:
         """Run forward kinematics, joint Jacobians and frame placements at ``q``.
 
         Args:
             q: configuration, shape (nq,) (see :mod:`robot_models.robot` for the layout).
+            check: validate ``q`` first (:meth:`check_configuration`). False is the fast
+                path for a configuration the caller has already checked (a control loop's
+                measured state): a malformed ``q`` then gives wrong numbers or a NumPy error
+                instead of a :class:`ConfigurationError`.
 
         Raises:
-            ConfigurationError: for a malformed q (see :meth:`check_configuration`).
+            ConfigurationError: for a malformed q (see :meth:`check_configuration`), when
+                ``check`` is True.
         """
-        arr = self.check_configuration(q)
-        self._q[:] = arr
+        self._q[:] = self.check_configuration(q) if check else q
         pin.computeJointJacobians(self._model, self._data, self._q)
         pin.updateFramePlacements(self._model, self._data)
         self._com_valid = False
         self._com_jacobian_valid = False
+
+    def frame_kinematics_at(
+        self, q0: ArrayLike, dv: ArrayLike, frame: str, *, check: bool = True
+    ) -> tuple[FloatArray, FloatArray]:
+        """One frame's position and Jacobian at the configurations ``integrate(q0, dv[k])``.
+
+        Only the joints between the root and ``frame`` are evaluated (Pinocchio's
+        ``computeFrameJacobian``), in this object's second data: :attr:`q` and every query
+        (:meth:`position`, :meth:`jacobian`, ...) still refer to the last :meth:`update`.
+
+        Args:
+            q0: configuration, shape (nq,).
+            dv: tangent steps (velocity times time), shape (k, nv).
+            frame: the frame's name.
+            check: validate ``q0`` (:meth:`check_configuration`) and ``dv`` (shape, finite).
+                False is the fast path for inputs the caller has already checked (an MPC's
+                measured configuration and its own tangent steps).
+
+        Returns:
+            ``(positions, jacobians)``: the frame's origin in the world frame [m], shape
+            (k, 3), and its translational Jacobians (as :meth:`jacobian`), shape (k, 3, nv).
+
+        Raises:
+            ConfigurationError: for a malformed ``q0`` or ``dv`` when ``check`` is True.
+            UnknownFrame: when the model has no frame ``frame``.
+        """
+        model, data = self._model, self._scratch
+        if check:
+            base = self.check_configuration(q0)
+            steps = np.asarray(dv, dtype=np.float64)
+            if steps.ndim != 2 or steps.shape[1] != model.nv:
+                raise ConfigurationError(f"dv has shape {steps.shape}, expected (k, {model.nv})")
+            if not np.all(np.isfinite(steps)):
+                bad = np.argwhere(~np.isfinite(steps))[:10].tolist()
+                raise ConfigurationError(f"dv has non-finite entries at (row, column) {bad}")
+        else:
+            base, steps = np.asarray(q0), np.asarray(dv)  # no copies of float arrays
+        fid = self.frame_id(frame)
+        n = steps.shape[0]
+        positions = np.empty((n, 3))
+        jacobians = np.empty((n, 3, model.nv))
+        world = pin.LOCAL_WORLD_ALIGNED
+        for k in range(n):
+            qk = pin.integrate(model, base, steps[k])
+            jacobians[k] = pin.computeFrameJacobian(model, data, qk, fid, world)[:3]
+            positions[k] = data.oMf[fid].translation
+        return positions, jacobians
 
     def position(self, frame: str) -> FloatArray:
         """Origin of ``frame`` in the world frame [m], shape (3,) (a copy)."""

@@ -230,6 +230,26 @@ class Robot:
         except KeyError:
             raise UnknownFrame(name, self._frame_ids, robot=self.name) from None
 
+    def chain_joints(self, frame: str) -> list[int]:
+        """The actuated joints between the base and ``frame``: the ones that move it.
+
+        Args:
+            frame: a frame of the model (e.g. :attr:`tool_frame` or a stance frame).
+
+        Returns:
+            Their indices into :attr:`limits` (``0..n_joints-1``), from the base to the frame
+            (a new list). For ATHLETE's tool frame these are limb 1's six joints; for an arm's,
+            all of its joints. The free-flyer root is not an actuated joint and is never listed.
+
+        Raises:
+            UnknownFrame: when the model has no such frame; lists the available ones.
+        """
+        joint = int(self.model.frames[self.frame_id(frame)].parentJoint)
+        index = {name: k for k, name in enumerate(self.limits.names)}
+        names = self.model.names
+        chain = (index.get(str(names[int(j)])) for j in self.model.supports[joint])
+        return [k for k in chain if k is not None]
+
     @property
     def default_configuration(self) -> str:
         """Name of the configuration to start from: the first of :attr:`configurations`."""

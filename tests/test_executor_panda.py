@@ -125,6 +125,41 @@ def test_undisturbed_run_stays_inside_and_finishes(panda: robot_models.Robot) ->
     assert_within_limits(panda, ticks)
 
 
+def test_a_mean_moving_along_a_wide_tube_is_followed_without_lag(panda: robot_models.Robot) -> None:
+    """The velocity term is measured from the feed-forward, so the tool keeps up with the mean.
+
+    The mean moves 0.3 m along y in 3 s (0.1 m/s) where the tube is wide (40 mm; 6 mm across).
+    Measured when this test was written: median Mahalanobis distance 0.12 with the feed-forward;
+    with the joints' own speed penalised instead (``v_track`` zero) the plan trailed the mean,
+    0.40 (1.27 before the braking term).
+    """
+    q0, p0 = _start(panda)
+    n = 31
+    s = np.linspace(0.0, 1.0, n)[:, None]
+    cov = np.diag([0.006**2, 0.04**2, 0.006**2])
+    tube = Tube(
+        label="line",
+        dt=0.1,
+        frame="world",
+        mean=p0[None, :] + s * np.array([0.0, 0.3, 0.0])[None, :],
+        covariance=np.repeat(cov[None], n, axis=0),
+        contact=np.zeros(n, np.int8),
+        key_steps=[0, n - 1],
+        variables=[],
+        environment=Environment(positions={}),
+        n_demonstrations=5,
+        created=CREATED,
+    )
+    ex = Executor(panda, tube, CFG)
+    ticks = run(ex, Plant(panda, q0, PlantConfig(substep=0.005)), 8.0)
+    following = [s.mahalanobis for _, s in ticks if s.mode == "tracking"]
+    assert ticks[-1][1].mode == "done"
+    assert len(following) > 100
+    assert float(np.median(following)) < 0.3
+    assert max(following) < 1.0
+    assert_within_limits(panda, ticks)
+
+
 def test_clock_stops_outside_and_resumes(panda: robot_models.Robot) -> None:
     q0, p0 = _start(panda)
     tube = make_tube(p0, np.array([0.0, 0.15, 0.0]), sigma=0.005)
@@ -141,6 +176,25 @@ def test_clock_stops_outside_and_resumes(panda: robot_models.Robot) -> None:
     assert statuses[-1].step > statuses[last_out].step  # it carried on afterwards
     assert (last_out - outside[0]) * ex.config.dt < 2.0  # back within 2 s
     assert_within_limits(panda, ticks)
+
+
+def test_clock_waits_while_the_tool_could_not_stop_inside(panda: robot_models.Robot) -> None:
+    """The tool at the tube's mean but moving fast: the clock does not start until it slows.
+
+    panda_joint2 at 1 rad/s (a_max 7.5 rad/s^2, servo lag 0.05 s) needs 1 / 15 + 0.05 = 0.117
+    rad to stop, which moves the tool several centimetres: far outside a tube of 1 cm.
+    """
+    q0, p0 = _start(panda)
+    tube = make_tube(p0, np.array([0.0, 0.05, 0.0]))
+    still = Executor(panda, tube, CFG)
+    _, status = still.step(RobotState(stamp=0.0, q=q0, v=np.zeros(panda.nv)))
+    assert status.mode == "tracking" and status.step > 0.0  # at rest: the clock runs
+    fast = Executor(panda, tube, CFG)
+    v = np.zeros(panda.nv)
+    v[1] = 1.0  # panda_joint2 [rad/s]
+    _, status = fast.step(RobotState(stamp=0.0, q=q0, v=v))
+    assert status.inside and status.mahalanobis < 0.1
+    assert status.step == 0.0  # inside, but it would stop outside: the clock waits
 
 
 def test_state_outside_the_joint_limits(panda: robot_models.Robot) -> None:

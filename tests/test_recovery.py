@@ -22,7 +22,15 @@ def test_summary_counts_by_size_class():
     results = [
         result(0, "none", box_state="platform"),
         result(1, "large", peak_mahalanobis=6.5, recovery_time=0.8, box_state="platform"),
-        result(2, "large", peak_mahalanobis=7.5, recovery_time=2.5, box_state="platform"),
+        result(
+            2,
+            "large",
+            peak_mahalanobis=7.5,
+            recovery_time=2.5,
+            box_state="platform",
+            outside_after_recovery=7,
+            re_exits=2,
+        ),
         result(
             3,
             "small",
@@ -69,8 +77,15 @@ def test_summary_counts_by_size_class():
         "box_on_platform": False,
         "undisturbed_inside": True,
     }
+    assert (large["outside_after_recovery"], large["re_exits"], large["re_exit_trials"]) == (
+        7,
+        2,
+        1,
+    )
     rows = harness.table_rows(s)
     assert rows[2][:4] == ["large", 3, "66.7 %", "33.3 %"]
+    assert rows[2][-2:] == [7, "2 (1)"]  # ticks outside after recovery; re-exits (trials)
+    assert len(rows[2]) == len(harness.TABLE_HEADER)
     assert large["reached_target"] == 1.0  # targets 0 in these made-up results
     report = harness.report(harness.RecoveryConfig(trials=5), results, 1.0)
     text = json.dumps(report, allow_nan=False)  # NaN became null
@@ -138,6 +153,24 @@ def test_push_slices_are_sized_to_the_velocity_limits():
     legs = plant.chassis_push_rates(np.array(chassis.linear), np.zeros(3))
     assert np.max(np.abs(legs) / ctx.robot.limits.v_max) == pytest.approx(config.chassis_factor)
     assert np.all(np.abs(legs[:6]) < 1e-12)  # limb 1 is carried along, not moved
+
+
+def test_an_impulse_never_drives_a_joint_into_its_limit():
+    """panda_joint6 (a_max 20 rad/s^2, servo lag 0.05 s) at rest, pushed at 1.5 rad/s.
+
+    It travels 1.5 (1.5 / 40 + 0.05) = 0.131 rad before its servo stops it: an impulse towards
+    a limit 0.05 rad away is left out of the slice, one 0.2 rad away or away from it is not.
+    """
+    import robot_models
+
+    robot = robot_models.load("panda")
+    j = 5
+    q_max = robot.limits.q_max[j]
+    for gap, dv, overrun in ((0.05, 1.5, True), (0.2, 1.5, False), (0.05, -1.5, False)):
+        q0 = robot.configuration("ready")
+        q0[j] = q_max - gap
+        plant = Plant(robot, q0)
+        assert harness.impulse_overruns(plant, [j], np.array([dv])).tolist() == [overrun]
 
 
 def test_short_recovery_run_from_the_command_line(tmp_path, capsys):

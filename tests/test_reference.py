@@ -99,8 +99,11 @@ def _problem(mpc: TubeMPC, offset: np.ndarray, sigma: float) -> HorizonProblem:
     )
 
 
-TOLERANCE = 0.05
-"""Largest relative excess of the QP plan's exact cost over the exact optimum."""
+TOLERANCE = 0.06
+"""Largest relative excess of the QP plan's exact cost over the exact optimum. The largest
+measured is the Panda at the tube's edge (second case): 5.5 %, of which 4.6 % with the braking
+term off (the inscribed polytope is smaller than the ellipsoid, so the QP pulls the tool in
+harder at the first nodes), 0.9 % more with it on (``w_brake = 30``)."""
 
 BAND = 0.1
 """Containment is compared at nodes more than this many tube radii from the tube's surface:

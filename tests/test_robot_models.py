@@ -123,6 +123,22 @@ def test_configurations_are_read_only_copies(robots):
         robot.limits.q_max[0] = 0.0
 
 
+def test_chain_joints_are_the_joints_that_move_a_frame(robots):
+    athlete = robots["athlete"]
+    names = athlete.limits.names
+    chain = athlete.chain_joints("limb1_tool")
+    assert chain == list(range(6))
+    assert [names[k] for k in chain] == [
+        f"limb1_{j}" for j in ("hy", "hp", "kp", "kr", "ap", "ar")
+    ]  # base to tool
+    assert athlete.chain_joints("limb3_tool") == list(range(12, 18))
+    assert athlete.chain_joints("universe") == []  # the world frame: no joint moves it
+    assert robots["athlete_fixed"].chain_joints("limb1_tool") == list(range(6))
+    assert robots["panda"].chain_joints("panda_hand_tcp") == list(range(7))
+    with pytest.raises(UnknownFrame, match="'nope'"):
+        athlete.chain_joints("nope")
+
+
 def test_robot_validates_what_it_is_given(robots):
     ur5 = robots["ur5"]
     with pytest.raises(UnknownFrame, match="'flange'"):
@@ -204,6 +220,46 @@ def test_update_validates_the_configuration(robots):
         kin.update(q)
     with pytest.raises(ConfigurationError, match=r"dv has shape \(43,\), expected \(42,\)"):
         kin.integrate(robot.configuration("stand"), np.zeros(43))
+
+
+@pytest.mark.parametrize("name", ["athlete", "panda"])
+def test_frame_kinematics_at_matches_update_and_keeps_the_state(robots, name):
+    robot = robots[name]
+    kin = Kinematics(robot)
+    q0 = sample_configuration(robot, kin, seed=5)
+    dv = 0.05 * np.random.default_rng(6).normal(size=(4, robot.nv))
+    kin.update(q0)
+    p0, j0 = kin.position(robot.tool_frame), kin.jacobian(robot.tool_frame)
+    pos, jac = kin.frame_kinematics_at(q0, dv, robot.tool_frame)
+    fast = kin.frame_kinematics_at(q0, dv, robot.tool_frame, check=False)
+    assert kin.q.tolist() == q0.tolist()  # the last update's state is untouched
+    assert kin.position(robot.tool_frame).tolist() == p0.tolist()
+    assert kin.jacobian(robot.tool_frame).tolist() == j0.tolist()
+    assert pos.shape == (4, 3) and jac.shape == (4, 3, robot.nv)
+    for k in range(4):
+        kin.update(kin.integrate(q0, dv[k]), check=False)
+        assert pos[k] == pytest.approx(kin.position(robot.tool_frame), abs=1e-12)
+        assert jac[k] == pytest.approx(kin.jacobian(robot.tool_frame), abs=1e-12)
+        assert fast[0][k].tolist() == pos[k].tolist()
+        assert fast[1][k].tolist() == jac[k].tolist()
+
+
+def test_frame_kinematics_at_checks_its_input(robots):
+    robot = robots["athlete"]
+    kin = Kinematics(robot)
+    q0 = robot.configuration("stand")
+    with pytest.raises(ConfigurationError, match=r"dv has shape \(42,\), expected \(k, 42\)"):
+        kin.frame_kinematics_at(q0, np.zeros(42), "limb1_tool")
+    dv = np.zeros((3, 42))
+    dv[2, 7] = np.inf
+    with pytest.raises(
+        ConfigurationError, match=r"non-finite entries at \(row, column\) \[\[2, 7\]\]"
+    ):
+        kin.frame_kinematics_at(q0, dv, "limb1_tool")
+    with pytest.raises(ConfigurationError, match="has norm 2, expected 1"):
+        kin.frame_kinematics_at(np.r_[q0[:3], 0.0, 0.0, 0.0, 2.0, q0[7:]], dv[:2], "limb1_tool")
+    with pytest.raises(UnknownFrame, match="'nope'"):
+        kin.frame_kinematics_at(q0, dv[:2], "nope")
 
 
 def test_queries_refer_to_the_last_update_and_return_copies(robots):
