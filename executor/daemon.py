@@ -493,13 +493,7 @@ def run_daemon(
             session.declare_subscriber(keys.state, state_slot.on_sample),
             session.declare_subscriber(keys.tube, tube_slot.on_sample),
         ]
-        command_pub = session.declare_publisher(
-            keys.command,
-            encoding=zenoh.Encoding(codec.COMMAND_ENCODING),
-            congestion_control=zenoh.CongestionControl.DROP,
-            priority=zenoh.Priority.REAL_TIME,
-            express=True,
-        )
+        command_pub = bus.declare_stream_publisher(session, keys.command, codec.COMMAND_ENCODING)
         status_pub = session.declare_publisher(
             keys.status, encoding=zenoh.Encoding(codec.STATUS_ENCODING)
         )

@@ -337,13 +337,7 @@ def run_sim(
             session.declare_subscriber(keys.disturb, inbox.on_disturb),
         ]
         queryable = session.declare_queryable(keys.sim, queries.append)
-        state_pub = session.declare_publisher(
-            keys.state,
-            encoding=zenoh.Encoding(codec.STATE_ENCODING),
-            congestion_control=zenoh.CongestionControl.DROP,
-            priority=zenoh.Priority.REAL_TIME,
-            express=True,
-        )
+        state_pub = bus.declare_stream_publisher(session, keys.state, codec.STATE_ENCODING)
         facts_pub = session.declare_publisher(keys.sim, encoding=zenoh.Encoding("application/json"))
         token = session.liveliness().declare_token(keys.alive("robot"))
         log.info("simulated %s publishing state every %.3f s", settings.robot, settings.dt)

@@ -56,7 +56,7 @@ import socket
 import threading
 import time
 from collections.abc import Iterable, Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from types import FrameType
 from typing import Final, Literal
@@ -322,6 +322,9 @@ class BusOptions:
         connect_timeout: how long opening the session keeps trying to reach the ``connect``
             endpoints [s] (-1: forever), retrying every 0.1 s to 1 s; None keeps the file's
             (Zenoh's default for a client is to give up at once).
+        scouting_delay: how long opening a router's session waits for scouting to find its
+            peers before it returns [s] (Zenoh's ``scouting/delay``), >= 0; None keeps the
+            file's (Zenoh's default: 0.5 s).
     """
 
     config_file: Path | None = None
@@ -330,10 +333,15 @@ class BusOptions:
     listen: tuple[str, ...] = ()
     multicast: bool | None = None
     connect_timeout: float | None = None
+    scouting_delay: float | None = None
 
 
 def loopback(port: int, mode: Mode = "client", listen: bool = False) -> BusOptions:
     """Options for a session on ``tcp/127.0.0.1:<port>`` with multicast scouting off.
+
+    The listening side (the router or hub) does not wait on opening for peers to scout
+    (``scouting_delay`` 0): with multicast off and nothing to connect to there are none, and a
+    router would otherwise wait Zenoh's 0.5 s for nothing. Its clients connect when they start.
 
     Args:
         port: TCP port on 127.0.0.1.
@@ -345,7 +353,7 @@ def loopback(port: int, mode: Mode = "client", listen: bool = False) -> BusOptio
     """
     endpoint = (f"tcp/127.0.0.1:{int(port)}",)
     if listen:
-        return BusOptions(mode=mode, listen=endpoint, multicast=False)
+        return BusOptions(mode=mode, listen=endpoint, multicast=False, scouting_delay=0.0)
     return BusOptions(mode=mode, connect=endpoint, multicast=False, connect_timeout=10.0)
 
 
@@ -385,6 +393,8 @@ MAX_MESSAGE_KEY: Final = "transport/link/rx/max_message_size"
 """Zenoh's receive limit for one reassembled message [bytes] (Zenoh's default: 1 GiB)."""
 SHARED_MEMORY_KEY: Final = "transport/shared_memory/enabled"
 """Zenoh's shared-memory transport switch (Zenoh's default: on)."""
+SCOUTING_DELAY_KEY: Final = "scouting/delay"
+"""How long opening a router's session waits for scouting [ms] (Zenoh's default: 500)."""
 
 
 def max_message_size() -> int:
@@ -496,6 +506,11 @@ def make_config(options: BusOptions) -> zenoh.Config:
             raise BusConfigError("connect-timeout", f"{timeout} s must be >= 0, or -1 (forever)")
         _insert(config, "connect/timeout_ms", -1 if timeout < 0 else int(timeout * 1000))
         _insert(config, "connect/retry", {"period_init_ms": 100, "period_max_ms": 1000})
+    if options.scouting_delay is not None:
+        delay = float(options.scouting_delay)
+        if not (math.isfinite(delay) and delay >= 0):
+            raise BusConfigError(SCOUTING_DELAY_KEY, f"{delay} s must be a number >= 0")
+        _insert(config, SCOUTING_DELAY_KEY, round(delay * 1000))
     for key, value in bus_defaults().items():  # a file that sets one itself keeps its own
         if not _names_member(text, _OWN_SETTING[key]):
             _insert(config, key, value)
@@ -515,6 +530,26 @@ def open_session(options: BusOptions) -> zenoh.Session:
     except zenoh.ZError as exc:
         where = str(options.config_file) if options.config_file else "zenoh session"
         raise BusConfigError(where, f"cannot open the session: {exc}") from exc
+
+
+def declare_stream_publisher(session: zenoh.Session, key: str, encoding: str) -> zenoh.Publisher:
+    """The publisher of a control-rate stream (states, commands) on ``key``.
+
+    Real-time priority, sent at once (express: not batched with other messages), and dropped
+    rather than queued when the link is congested: of a stream only the newest sample matters.
+
+    Args:
+        session: an open session.
+        key: the key expression, e.g. ``pft/athlete/state``.
+        encoding: the payload's encoding, e.g. ``executor.codec.STATE_ENCODING``.
+    """
+    return session.declare_publisher(
+        key,
+        encoding=zenoh.Encoding(encoding),
+        congestion_control=zenoh.CongestionControl.DROP,
+        priority=zenoh.Priority.REAL_TIME,
+        express=True,
+    )
 
 
 def add_bus_arguments(parser: argparse.ArgumentParser, robot: bool = True) -> None:
@@ -688,15 +723,7 @@ def run_router(options: BusOptions, robot: str = "athlete", stop: StopFlag | Non
         Exit status 0.
     """
     flag = stop if stop is not None else StopFlag().install()
-    routed = BusOptions(
-        config_file=options.config_file,
-        mode="router",
-        connect=options.connect,
-        listen=options.listen,
-        multicast=options.multicast,
-        connect_timeout=options.connect_timeout,
-    )
-    with open_session(routed) as session:
+    with open_session(replace(options, mode="router")) as session:
         token = session.liveliness().declare_token(Keys(robot).alive("router"))
         try:
             while not flag.wait(0.5):

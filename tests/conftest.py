@@ -1,12 +1,12 @@
-"""Fixtures of the system tests: the ``system`` of :mod:`processes`, and its failure report."""
+"""Fixtures of the system tests: the processes of :mod:`processes`, and their failure report."""
 
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from processes import LoopbackSystem, annotate
+from processes import LoopbackSystem, Processes, annotate
 
-_SYSTEM = pytest.StashKey[LoopbackSystem]()
+_PROCESSES = pytest.StashKey[Processes]()
 
 
 @pytest.fixture
@@ -17,13 +17,24 @@ def system(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[LoopbackS
     tail of every process's output.
     """
     with LoopbackSystem(tmp_path / "logs") as opened:
-        request.node.stash[_SYSTEM] = opened
+        request.node.stash[_PROCESSES] = opened
+        yield opened
+
+
+@pytest.fixture
+def procs(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Processes]:
+    """A named set of processes with no router of its own (the test brings the bus).
+
+    Stopped at the end; logs and the failure report as for :func:`system`.
+    """
+    with Processes(tmp_path / "logs") as opened:
+        request.node.stash[_PROCESSES] = opened
         yield opened
 
 
 @pytest.hookimpl(tryfirst=True)
 def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]) -> None:
     """Before the report of a failed phase is made, add the processes' output to its error."""
-    system = item.stash.get(_SYSTEM, None)
-    if system is not None and call.excinfo is not None:
-        annotate(call.excinfo.value, system)
+    opened = item.stash.get(_PROCESSES, None)
+    if opened is not None and call.excinfo is not None:
+        annotate(call.excinfo.value, opened)

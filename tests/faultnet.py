@@ -1,10 +1,11 @@
 """Fault injection for the tests of the running system (``tests/test_faults*.py``,
 ``tests/test_garbage*.py``) and what they share.
 
-Imported by the tests (pytest puts ``tests/`` on ``sys.path``):
+Imported by the tests (pytest puts ``tests/`` on ``sys.path``), whose processes run in the
+``system`` fixture or a :class:`processes.Processes` set (``tests/processes.py``):
 
-- :class:`Fleet`: the processes of one test; every one is stopped when the ``with`` block
-  ends, even when the test fails (SIGTERM, then SIGKILL after 5 s).
+- :func:`sim_argv`, :func:`executor_argv`, :func:`helper`: the command lines of the simulated
+  robot, the executor daemon and this file's helpers, as clients of the test's router.
 - :class:`Recorder`: statuses, commands and states seen on the bus, with arrival times, decoded
   in the test's thread (the Zenoh callbacks only append bytes).
 - :func:`write_scene`: demonstrations, environment and tube of the box-to-platform task.
@@ -40,21 +41,18 @@ import heapq
 import itertools
 import json
 import math
-import os
 import random
-import signal
 import struct
-import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import processes
 import zenoh
 
 from executor import codec
@@ -62,7 +60,7 @@ from executor.state import Command, RobotState, Status
 from learner import bus
 
 HERE = Path(__file__).resolve()
-ROBOT = "athlete"
+ROBOT = processes.ROBOT
 KEYS = bus.Keys(ROBOT)
 RAW = "raw"
 """Zenoh namespace of the simulated robot behind the relay."""
@@ -70,13 +68,10 @@ CONTROL_KEY = "faultnet/control"
 """Key on which a test tells a helper process to start its faults."""
 DT = 0.02
 """Control period of the daemon and state period of the simulated robot [s]."""
+CONNECT_TIMEOUT = 20.0
+"""How long the simulated robot and the executor keep trying to reach the router [s]."""
 
 # ------------------------------------------------------------------------------- processes
-
-
-def pft(*args: str) -> list[str]:
-    """The command line of ``pft ARGS`` with this interpreter."""
-    return [sys.executable, "-m", "learner.cli", *args]
 
 
 def helper(*args: str) -> list[str]:
@@ -84,107 +79,11 @@ def helper(*args: str) -> list[str]:
     return [sys.executable, str(HERE), *args]
 
 
-def client(port: int, config: Path | None = None) -> list[str]:
-    """Bus flags of a client of the router on ``tcp/127.0.0.1:<port>``, scouting off."""
-    flags = [
-        "--mode",
-        "client",
-        "--connect",
-        f"tcp/127.0.0.1:{port}",
-        "--no-multicast",
-        "--connect-timeout",
-        "20",
-    ]
-    if config is not None:
-        flags = ["--config", str(config), *flags]
-    return flags
-
-
 def namespace_config(folder: Path, namespace: str = RAW) -> Path:
     """A Zenoh JSON5 configuration file putting a session in ``namespace``."""
     path = folder / f"namespace-{namespace}.json5"
     path.write_text(json.dumps({"namespace": namespace}) + "\n", encoding="utf-8")
     return path
-
-
-class Fleet:
-    """The processes of one test; all stopped when the ``with`` block ends.
-
-    Args:
-        logs: folder of the processes' logs (``NAME.log``, stdout and stderr).
-    """
-
-    def __init__(self, logs: Path) -> None:
-        self.logs = logs
-        logs.mkdir(parents=True, exist_ok=True)
-        self.procs: dict[str, subprocess.Popen[bytes]] = {}
-        self._all: list[subprocess.Popen[bytes]] = []
-        self._files: list[Any] = []
-
-    def __enter__(self) -> Fleet:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.stop_all()
-
-    def start(self, name: str, argv: Sequence[str]) -> subprocess.Popen[bytes]:
-        """Start ``argv`` as process ``name`` (a name may be started again after it stopped)."""
-        if name in self.procs and self.procs[name].poll() is None:
-            raise RuntimeError(f"process {name} is still running")
-        log = open(self.logs / f"{name}.log", "ab")
-        self._files.append(log)
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
-        proc = subprocess.Popen(
-            list(argv), stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env
-        )
-        self.procs[name] = proc
-        self._all.append(proc)
-        return proc
-
-    def running(self, name: str) -> bool:
-        """Whether process ``name`` is running."""
-        return name in self.procs and self.procs[name].poll() is None
-
-    def stop(self, name: str, timeout: float = 10.0) -> tuple[int, float]:
-        """SIGTERM process ``name``; returns (exit code, seconds it took to exit)."""
-        proc = self.procs[name]
-        t0 = time.monotonic()
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGTERM)
-        try:
-            code = proc.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-            raise AssertionError(f"{name} did not stop within {timeout} s of SIGTERM") from None
-        return code, time.monotonic() - t0
-
-    def kill(self, name: str) -> None:
-        """SIGKILL process ``name`` (a crash: no clean-up of its own) and reap it."""
-        proc = self.procs[name]
-        if proc.poll() is None:
-            proc.kill()
-        proc.wait(timeout=10)
-
-    def log(self, name: str) -> str:
-        """The log of process ``name`` so far."""
-        path = self.logs / f"{name}.log"
-        return path.read_text(encoding="utf-8", errors="replace") if path.exists() else ""
-
-    def stop_all(self) -> None:
-        """SIGTERM every running process, SIGKILL what is left after 5 s, close the logs."""
-        for proc in self._all:
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGTERM)
-        deadline = time.monotonic() + 5.0
-        for proc in self._all:
-            try:
-                proc.wait(timeout=max(0.1, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
-        for f in self._files:
-            f.close()
 
 
 # ------------------------------------------------------------------------------- recording
@@ -335,16 +234,16 @@ def write_scene(root: Path, seed: int = 1, env_seed: int = 5) -> Scene:
 
 
 def sim_argv(port: int, scene: Scene, *extra: str, config: Path | None = None) -> list[str]:
-    """``pft sim`` of the scene, a client of the router on ``port``."""
-    return pft(
+    """``pft sim`` of the scene, a client of the router on ``port`` (``config`` read first)."""
+    return processes.pft(
         "sim", "--environment", str(scene.env_path), "--log-level", "WARNING", *extra,
-        *client(port, config),
+        *processes.client_args(port, CONNECT_TIMEOUT, config),
     )  # fmt: skip
 
 
 def executor_argv(port: int, *extra: str) -> list[str]:
     """``pft executor``, a client of the router on ``port``."""
-    return pft("executor", *extra, *client(port))
+    return processes.pft("executor", *extra, *processes.client_args(port, CONNECT_TIMEOUT))
 
 
 def serve_tube(session: zenoh.Session, payload: bytes) -> zenoh.Queryable[Any]:
@@ -441,13 +340,6 @@ def gaps(times: Sequence[float]) -> list[float]:
     return [float(b - a) for a, b in itertools.pairwise(times)]
 
 
-@contextmanager
-def router_session(port: int) -> Iterator[zenoh.Session]:
-    """This test process as the router on ``tcp/127.0.0.1:<port>`` (scouting off)."""
-    with bus.open_session(bus.loopback(port, mode="router", listen=True)) as session:
-        yield session
-
-
 # ------------------------------------------------------------------------------- helpers' run
 
 
@@ -462,6 +354,11 @@ class _Control:
         if not self.started.is_set():
             self.when = time.monotonic()
             self.started.set()
+
+    def wait(self, flag: bus.StopFlag) -> None:
+        """Return once the start signal has come, or at once when ``flag`` asks to stop."""
+        while not self.started.wait(0.05) and not flag.is_set():
+            pass
 
 
 def _stamp(data: bytes) -> float:
@@ -529,19 +426,9 @@ def run_relay(args: argparse.Namespace) -> int:
             session.declare_subscriber(KEYS.command, on("command")),
             session.declare_subscriber(CONTROL_KEY, control.on_sample),
         ]
-        state_pub = session.declare_publisher(
-            KEYS.state,
-            encoding=zenoh.Encoding(codec.STATE_ENCODING),
-            congestion_control=zenoh.CongestionControl.DROP,
-            priority=zenoh.Priority.REAL_TIME,
-            express=True,
-        )
-        command_pub = session.declare_publisher(
-            f"{RAW}/{KEYS.command}",
-            encoding=zenoh.Encoding(codec.COMMAND_ENCODING),
-            congestion_control=zenoh.CongestionControl.DROP,
-            priority=zenoh.Priority.REAL_TIME,
-            express=True,
+        state_pub = bus.declare_stream_publisher(session, KEYS.state, codec.STATE_ENCODING)
+        command_pub = bus.declare_stream_publisher(
+            session, f"{RAW}/{KEYS.command}", codec.COMMAND_ENCODING
         )
         token = session.liveliness().declare_token(KEYS.alive("robot"))
         try:
@@ -618,9 +505,7 @@ def run_flood(args: argparse.Namespace) -> int:
         pub = session.declare_publisher(args.key, congestion_control=zenoh.CongestionControl.DROP)
         token = session.liveliness().declare_token(bus.Keys(ROBOT).alive("operator"))
         try:
-            while not control.started.wait(0.05):
-                if flag.is_set():
-                    break
+            control.wait(flag)
             t0 = time.monotonic()
             period = 1.0 / args.rate
             while not flag.is_set() and puts < args.rate * args.seconds:
@@ -786,9 +671,7 @@ def run_garbage(args: argparse.Namespace) -> int:
         operator = session.liveliness().declare_token(KEYS.alive("operator"))
         learner: zenoh.LivelinessToken | None = None
         try:
-            while not control.started.wait(0.05):
-                if flag.is_set():
-                    break
+            control.wait(flag)
             t0 = time.monotonic()
             period = 1.0 / args.rate
             while not flag.is_set() and n < args.rate * args.seconds:
@@ -871,16 +754,15 @@ class FaultyController:
 
     def _cap_solver(self, on: bool) -> None:
         qp = self.executor.mpc.qp
-        solver = qp._solver  # the OSQP object; there is no public handle on its settings
-        if solver is None or on == self._capped:
+        if on == self._capped:
             return
         if on:
             self._saved = (qp.accept_residual, int(qp.settings.get("max_iter", 4000)))
-            solver.update_settings(max_iter=1)
+            qp.update_settings(max_iter=1)
             qp.accept_residual = -1.0
         else:
             qp.accept_residual, max_iter = self._saved
-            solver.update_settings(max_iter=max_iter)
+            qp.update_settings(max_iter=max_iter)
         self._capped = on
 
     def step(self, state: RobotState) -> tuple[Command, Status]:

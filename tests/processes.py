@@ -1,16 +1,18 @@
 """The processes of a system test: started by name, waited for, always stopped.
 
 Imported by the tests (pytest puts ``tests/`` on ``sys.path``); ``tests/conftest.py`` makes a
-:class:`LoopbackSystem` the ``system`` fixture.
+:class:`LoopbackSystem` the ``system`` fixture, and a plain :class:`Processes` the ``procs``
+fixture (for tests that bring their own bus: a ``pft router`` process, network namespaces).
 
 - :func:`pft`, :func:`client_args`: the command line of a ``pft`` command with this
   interpreter, and the bus flags of a client of a router on loopback (multicast scouting off,
   one explicit endpoint).
 - :class:`Processes`: a named set of subprocesses. Each one's stdout and stderr go to
   ``LOGS/NAME.log``; :meth:`Processes.wait_for` waits for a condition and fails at once, with
-  the processes' output, when a process exits under it; when the set is closed (the ``with``
-  block or the fixture ends, also after a failure) every process still running gets SIGTERM,
-  and SIGKILL (its whole process group) after :data:`KILL_AFTER` seconds.
+  the processes' output, when a process exits under it (:meth:`Processes.wait_exit` waits for
+  one that is to end by itself); when the set is closed (the ``with`` block or the fixture
+  ends, also after a failure) every process still running gets SIGTERM, and SIGKILL (its whole
+  process group) after :data:`KILL_AFTER` seconds.
 - :class:`LoopbackSystem`: the same, with this test process as the Zenoh router on a free
   port of 127.0.0.1; the processes join it as clients.
 - :class:`Samples`: the payloads the processes put on a key, as they arrive.
@@ -23,7 +25,6 @@ exception (the ``with`` block does this, and the fixture's report hook for failu
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 import signal
 import subprocess
@@ -94,7 +95,7 @@ class _Proc:
     name: str
     popen: subprocess.Popen[bytes]
     log: IO[bytes]
-    ended_by_us: bool = False
+    exit_expected: bool = False
 
 
 class Processes:
@@ -201,13 +202,13 @@ class Processes:
             what: what is awaited, for the failure message (or a function that says it then).
             interval: time between calls [s].
             watch: processes that must keep running meanwhile; None: every process of the set
-                that was not stopped or killed through it.
+                that was not stopped, killed or awaited (:meth:`wait_exit`) through it.
 
         Raises:
             ProcessError: a watched process exited, or ``timeout`` passed; the message names it.
         """
         __tracebackhide__ = True  # pytest shows the test's line, not this one
-        names = [p.name for p in self._all if not p.ended_by_us] if watch is None else watch
+        names = [p.name for p in self._all if not p.exit_expected] if watch is None else watch
         watched = [self._get(name) for name in names]
         deadline = time.monotonic() + timeout
         while True:
@@ -223,6 +224,35 @@ class Processes:
                 text = what() if callable(what) else what
                 raise self.fail(f"{text}: not within {timeout:g} s")
             time.sleep(interval)
+
+    def wait_exit(self, name: str, timeout: float, watch: Iterable[str] | None = None) -> int:
+        """Wait until process ``name`` exits by itself (a helper that ends its run, a probe).
+
+        Its exit is then expected: later waits do not watch it.
+
+        Args:
+            name: the process.
+            timeout: how long to wait [s].
+            watch: processes that must keep running meanwhile; None: every other process of
+                the set that was not stopped, killed or awaited through it.
+
+        Returns:
+            Its exit status (negative: killed by that signal).
+
+        Raises:
+            ProcessError: it still runs after ``timeout``, or a watched process exited first.
+        """
+        __tracebackhide__ = True
+        proc = self._get(name)
+        if watch is None:
+            watch = [p.name for p in self._all if not p.exit_expected and p.name != name]
+
+        def exited() -> bool:
+            return proc.popen.poll() is not None
+
+        self.wait_for(exited, timeout, f"{name} to exit", watch=watch)
+        proc.exit_expected = True
+        return proc.popen.wait()
 
     def wait_for_output(self, name: str, text: str, timeout: float) -> None:
         """Wait until process ``name`` has written ``text`` (stdout or stderr).
@@ -290,7 +320,7 @@ class Processes:
         """
         __tracebackhide__ = True
         proc = self._get(name)
-        proc.ended_by_us = True
+        proc.exit_expected = True
         t0 = time.monotonic()
         if proc.popen.poll() is None:
             proc.popen.send_signal(signal.SIGTERM)
@@ -319,14 +349,14 @@ class Processes:
     def kill(self, name: str) -> None:
         """SIGKILL process ``name`` and its process group (a crash: no clean-up of its own)."""
         proc = self._get(name)
-        proc.ended_by_us = True
+        proc.exit_expected = True
         _kill_group(proc.popen)
 
     def close(self) -> None:
         """SIGTERM every running process, SIGKILL what is left after :data:`KILL_AFTER` s."""
         for proc in self._all:
             if proc.popen.poll() is None:
-                proc.ended_by_us = True
+                proc.exit_expected = True
                 proc.popen.send_signal(signal.SIGTERM)
         deadline = time.monotonic() + KILL_AFTER
         for proc in self._all:
@@ -360,22 +390,27 @@ def annotate(exc: BaseException, procs: Processes) -> None:
 class LoopbackSystem(Processes):
     """This test process as the Zenoh router on a free port of 127.0.0.1, and its clients.
 
-    Entering opens the router session (listening on ``tcp/127.0.0.1:<port>``, multicast
-    scouting off, its configuration file ``LOGS/router.json5``); closing stops the processes
-    first, then closes the session.
+    Entering opens the router session (:func:`learner.bus.loopback`: listening on
+    ``tcp/127.0.0.1:<port>``, multicast scouting off, no scouting delay); closing stops the
+    processes first, then closes the session.
 
     Args:
         logs: folder of the processes' output.
         connect_timeout: how long each client keeps trying to reach the router [s].
+        config_file: a Zenoh JSON5 configuration file the router's session reads first (the
+            loopback options override it), or None.
 
     Attributes:
         port: the router's TCP port.
         session: the router's session (valid inside the ``with`` block).
     """
 
-    def __init__(self, logs: Path, connect_timeout: float = 10.0) -> None:
+    def __init__(
+        self, logs: Path, connect_timeout: float = 10.0, config_file: Path | None = None
+    ) -> None:
         super().__init__(logs)
         self.connect_timeout = connect_timeout
+        self.config_file = config_file
         self.port = bus.free_tcp_port()
         self._session: zenoh.Session | None = None
 
@@ -391,12 +426,8 @@ class LoopbackSystem(Processes):
         return self._session
 
     def __enter__(self) -> LoopbackSystem:
-        # Zenoh's router waits scouting/delay (500 ms) on opening for peers to scout; with
-        # multicast off and nothing to connect to, there are none
-        config = self.logs / "router.json5"
-        config.write_text(json.dumps({"scouting": {"delay": 0}}) + "\n", encoding="utf-8")
         options = bus.loopback(self.port, mode="router", listen=True)
-        self._session = bus.open_session(dataclasses.replace(options, config_file=config))
+        self._session = bus.open_session(dataclasses.replace(options, config_file=self.config_file))
         return self
 
     def client(self, command: str, *args: str) -> list[str]:

@@ -1,5 +1,6 @@
 import argparse
 import json
+import math
 import os
 import signal
 import subprocess
@@ -121,6 +122,28 @@ def test_argument_round_trip():
     assert bus.options_from_args(parser.parse_args([])) == bus.BusOptions()
 
 
+def test_a_loopback_router_does_not_wait_for_peers_to_scout(tmp_path):
+    # the listening side of loopback: no scouting delay; a client keeps Zenoh's (null: 500 ms)
+    for mode in ("router", "peer"):
+        config = bus.make_config(bus.loopback(7447, mode=mode, listen=True))
+        assert _setting(config, bus.SCOUTING_DELAY_KEY) == 0
+    assert _setting(bus.make_config(bus.loopback(7447)), bus.SCOUTING_DELAY_KEY) is None
+    # a file keeps its own delay unless the options set one (as every option overrides it)
+    own = tmp_path / "router.json5"
+    own.write_text("{mode: 'router', scouting: {delay: 250}}")
+    config = bus.make_config(bus.BusOptions(config_file=own))
+    assert _setting(config, bus.SCOUTING_DELAY_KEY) == 250
+    config = bus.make_config(bus.BusOptions(config_file=own, scouting_delay=0.1))
+    assert _setting(config, bus.SCOUTING_DELAY_KEY) == 100
+
+
+@pytest.mark.parametrize("delay", [-0.5, math.nan, math.inf])
+def test_a_scouting_delay_must_be_a_number_of_seconds_from_zero(delay):
+    with pytest.raises(bus.BusConfigError, match="must be a number >= 0") as info:
+        bus.make_config(bus.BusOptions(scouting_delay=delay))
+    assert info.value.where == "scouting/delay"
+
+
 def test_every_deploy_config_parses():
     deploy = Path(__file__).resolve().parents[1] / "deploy"
     files = sorted(deploy.rglob("*.json5"))
@@ -151,6 +174,17 @@ def test_pub_sub_and_liveliness_on_loopback():
         while "executor" in bus.alive_roles(a, "athlete", 0.3) and time.monotonic() < deadline:
             time.sleep(0.1)
         assert "executor" not in bus.alive_roles(a, "athlete", 0.3)
+
+
+def test_a_stream_publisher_is_real_time_and_drops_under_congestion():
+    port = bus.free_tcp_port()
+    with bus.open_session(bus.loopback(port, mode="peer", listen=True)) as session:
+        pub = bus.declare_stream_publisher(session, "pft/athlete/state", "application/x-test")
+        assert str(pub.key_expr) == "pft/athlete/state"
+        assert str(pub.encoding) == "application/x-test"
+        assert pub.priority == zenoh.Priority.REAL_TIME
+        assert pub.congestion_control == zenoh.CongestionControl.DROP
+        pub.undeclare()
 
 
 def test_listen_endpoint_in_use_is_reported():

@@ -13,6 +13,7 @@ import itertools
 import time
 
 import faultnet as fn
+import processes
 import pytest
 
 import robot_models
@@ -25,40 +26,41 @@ def scene(tmp_path_factory):
 
 
 @pytest.mark.slow
-def test_learner_killed_mid_task_the_executor_finishes_and_reports_it_gone(scene, tmp_path):
+def test_learner_killed_mid_task_the_executor_finishes_and_reports_it_gone(scene, system):
     robot = robot_models.load("athlete")
-    port = bus.free_tcp_port()
-    learner = fn.pft(
+    learner = processes.pft(
         "learner", "--demos", str(scene.demos), "--environment", str(scene.env_path),
-        "--no-progress", *fn.client(port),
+        "--no-progress", *processes.client_args(system.port, fn.CONNECT_TIMEOUT),
     )  # fmt: skip
-    with fn.router_session(port) as session, fn.Fleet(tmp_path / "logs") as fleet:
-        rec = fn.Recorder(session)
-        fleet.start("learner", learner)
-        fleet.start("sim", fn.sim_argv(port, scene, "--lockstep", "--time-scale", "2.5"))
-        assert bus.wait_alive(session, fn.ROBOT, ["learner", "robot"], timeout=60.0) == set()
-        # the executor starts after the learner published: it gets the tube by its query
-        fleet.start("executor", fn.executor_argv(port))
-        t_track, tracking = rec.wait_status(fn.tracking, timeout=60.0, what="tracking")
-        tube_id = tracking.status.tube_id
-        assert tube_id
-        t_kill, at_kill = rec.wait_status(lambda m: m.status.progress >= 0.3, timeout=60.0)
-        fleet.kill("learner")
-        t_killed = time.monotonic()
-        # the router sees a killed process go when its link drops (at once on loopback, at the
-        # latest when the lease runs out): poll rather than expect it within one query
-        deadline = time.monotonic() + 10.0
-        while "learner" in bus.alive_roles(session, fn.ROBOT, timeout=1.0):
-            assert time.monotonic() < deadline, "the learner's liveliness token outlived it by 10 s"
-        t_done, done = rec.wait_status(
-            lambda m: m.status.mode == "done" and not m.status.gripper_closed,
-            timeout=120.0,
-            since=t_killed,
-            what="done with the gripper open",
-        )
-        facts = fn.sim_facts(session)
-        code, took = fleet.stop("executor")
-        assert code == 0 and took < 2.0
+    session = system.session
+    rec = fn.Recorder(session)
+    system.start("learner", learner)
+    system.start("sim", fn.sim_argv(system.port, scene, "--lockstep", "--time-scale", "2.5"))
+    system.wait_alive(["learner", "robot"], timeout=60.0)
+    # the executor starts after the learner published: it gets the tube by its query
+    system.start("executor", fn.executor_argv(system.port))
+    t_track, tracking = rec.wait_status(fn.tracking, timeout=60.0, what="tracking")
+    tube_id = tracking.status.tube_id
+    assert tube_id
+    t_kill, at_kill = rec.wait_status(lambda m: m.status.progress >= 0.3, timeout=60.0)
+    system.kill("learner")
+    t_killed = time.monotonic()
+    # the router sees a killed process go when its link drops (at once on loopback, at the
+    # latest when the lease runs out): poll rather than expect it within one query
+    system.wait_for(
+        lambda: "learner" not in bus.alive_roles(session, fn.ROBOT, timeout=1.0),
+        timeout=10.0,
+        what="the learner's liveliness token gone after the kill",
+        interval=0.0,
+    )
+    t_done, done = rec.wait_status(
+        lambda m: m.status.mode == "done" and not m.status.gripper_closed,
+        timeout=120.0,
+        since=t_killed,
+        what="done with the gripper open",
+    )
+    facts = fn.sim_facts(session)
+    system.stop_cleanly("executor", within=2.0)
 
     # the executor finished the tube it had: same tube, the box on the platform, no braking
     after = [m for t, m in rec.status_messages(t_killed) if t <= t_done]

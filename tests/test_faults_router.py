@@ -15,6 +15,7 @@ import time
 
 import faultnet as fn
 import numpy as np
+import processes
 import pytest
 
 import robot_models
@@ -32,22 +33,22 @@ def scene(tmp_path_factory):
 def test_router_restart_reconnects_and_resumes_without_a_jump(scene, tmp_path):
     robot = robot_models.load("athlete")
     port = bus.free_tcp_port()
-    router = fn.pft("router", "--listen", f"tcp/127.0.0.1:{port}", "--no-multicast")
+    router = processes.pft("router", "--listen", f"tcp/127.0.0.1:{port}", "--no-multicast")
     options = bus.BusOptions(
         mode="client",
         connect=(f"tcp/127.0.0.1:{port}",),
         multicast=False,
-        connect_timeout=20.0,
+        connect_timeout=fn.CONNECT_TIMEOUT,
     )
-    with fn.Fleet(tmp_path / "logs") as fleet:
-        fleet.start("router", router)
+    with processes.Processes(tmp_path / "logs") as procs:
+        procs.start("router", router)
         with bus.open_session(options) as session:
             rec = fn.Recorder(session, states=True)
             fn.serve_tube(session, scene.tube_bytes)
-            fleet.start("sim", fn.sim_argv(port, scene))
-            fleet.start("executor", fn.executor_argv(port))
+            procs.start("sim", fn.sim_argv(port, scene))
+            procs.start("executor", fn.executor_argv(port))
             roles = ["router", "robot", "executor"]
-            assert bus.wait_alive(session, fn.ROBOT, roles, timeout=60.0) == set()
+            procs.wait_alive(roles, timeout=60.0, session=session)
             rec.wait_status(fn.tracking, timeout=60.0, what="tracking")
             # wait until the tool limb moves (> 2.5 a_max dt on a joint), then crash the router
             deadline = time.monotonic() + 30.0
@@ -58,23 +59,22 @@ def test_router_restart_reconnects_and_resumes_without_a_jump(scene, tmp_path):
                 time.sleep(0.05)
             before = rec.newest_status().status
             t_crash = time.monotonic()
-            fleet.kill("router")
+            procs.kill("router")
             time.sleep(OUTAGE)
-            fleet.start("router", router)
+            procs.start("router", router)
             t_restart = time.monotonic()
             # every client reconnects by itself; the executor tracks again
-            assert bus.wait_alive(session, fn.ROBOT, roles, timeout=20.0) == set()
+            procs.wait_alive(roles, timeout=20.0, session=session)
             t_back, back = rec.wait_status(
                 fn.tracking, timeout=20.0, since=t_restart, what="tracking after the restart"
             )
             time.sleep(3.0)
             t_end = time.monotonic()
             facts = fn.sim_facts(session)
-            assert fleet.running("sim") and fleet.running("executor")
+            assert procs.running("sim") and procs.running("executor")
             rec.close()
         for name in ("executor", "sim", "router"):
-            code, took = fleet.stop(name)
-            assert code == 0 and took < 2.0, (name, code, took)
+            procs.stop_cleanly(name, within=2.0)
 
     # the outage as the robot saw it: its watchdog held position
     assert facts["watchdog_trips"] >= 1

@@ -23,7 +23,6 @@ import numpy as np
 import pytest
 
 import robot_models
-from learner import bus
 
 FAULTS = (
     ("fail", 5.0, 1.0, ("QP maximum iterations reached",)),
@@ -45,26 +44,22 @@ def robot():
     return robot_models.load("athlete")
 
 
-def test_solver_faults_decelerate_within_limits_then_recover(scene, robot, tmp_path):
-    port = bus.free_tcp_port()
+def test_solver_faults_decelerate_within_limits_then_recover(scene, robot, system, tmp_path):
     report = tmp_path / "daemon.json"
     faults = [
         a for kind, start, length, _ in FAULTS for a in ("--fault", f"{kind}:{start}:{length}")
     ]
-    with fn.router_session(port) as session, fn.Fleet(tmp_path / "logs") as fleet:
-        rec = fn.Recorder(session, states=True)
-        fn.serve_tube(session, scene.tube_bytes)
-        fleet.start("sim", fn.sim_argv(port, scene))
-        fleet.start(
-            "executor", fn.helper("daemon", "--port", str(port), *faults, "--report", str(report))
-        )
-        assert bus.wait_alive(session, fn.ROBOT, ["robot", "executor"], timeout=60.0) == set()
-        t_track, first = rec.wait_status(fn.tracking, timeout=60.0, what="tracking")
-        end_stamp = first.status.stamp + FAULTS[-1][1] + FAULTS[-1][2] + 2.0
-        t_end, _ = rec.wait_status(lambda m: m.status.stamp >= end_stamp, timeout=40.0)
-        facts = fn.sim_facts(session)
-        code, took = fleet.stop("executor")
-        assert code == 0 and took < 2.0, fleet.log("executor")[-2000:]
+    daemon = fn.helper("daemon", "--port", str(system.port), *faults, "--report", str(report))
+    rec = fn.Recorder(system.session, states=True)
+    fn.serve_tube(system.session, scene.tube_bytes)
+    system.start("sim", fn.sim_argv(system.port, scene))
+    system.start("executor", daemon)
+    system.wait_alive(["robot", "executor"], timeout=60.0)
+    t_track, first = rec.wait_status(fn.tracking, timeout=60.0, what="tracking")
+    end_stamp = first.status.stamp + FAULTS[-1][1] + FAULTS[-1][2] + 2.0
+    t_end, _ = rec.wait_status(lambda m: m.status.stamp >= end_stamp, timeout=40.0)
+    facts = fn.sim_facts(system.session)
+    system.stop_cleanly("executor", within=2.0)
     windows = json.loads(report.read_text())["windows"]
     statuses = [m.status for _, m in rec.status_messages(t_track)]
     commands = rec.command_list(t_track, t_end)

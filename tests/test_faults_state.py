@@ -21,7 +21,6 @@ import pytest
 import robot_models
 from executor import codec
 from executor.state import RobotState
-from learner import bus
 
 STALLS = (2.0, 5.0)
 """Offsets of the 200 ms stalls from the start of the faults [s]."""
@@ -38,31 +37,29 @@ def robot():
     return robot_models.load("athlete")
 
 
-def test_lossy_jittery_stalled_state_stream(scene, robot, tmp_path):
-    port = bus.free_tcp_port()
+def test_lossy_jittery_stalled_state_stream(scene, robot, system, tmp_path):
+    port = system.port
     report = tmp_path / "relay.json"
     relay = fn.helper(
         "relay", "--port", str(port), "--loss", "0.2", "--jitter-ms", "30", "--replay", "0.03",
         "--stall-at", ",".join(str(s) for s in STALLS), "--stall-ms", "200",
         "--duration", str(FAULT_SECONDS), "--seed", "7", "--report", str(report),
     )  # fmt: skip
-    with fn.router_session(port) as session, fn.Fleet(tmp_path / "logs") as fleet:
-        rec = fn.Recorder(session)
-        fn.serve_tube(session, scene.tube_bytes)
-        fleet.start("sim", fn.sim_argv(port, scene, config=fn.namespace_config(tmp_path)))
-        fleet.start("relay", relay)
-        fleet.start("executor", fn.executor_argv(port))
-        assert bus.wait_alive(session, fn.ROBOT, ["robot", "executor"], timeout=60.0) == set()
-        rec.wait_status(fn.tracking, timeout=60.0, what="tracking")
-        time.sleep(1.0)
-        t0 = time.monotonic()
-        session.put(fn.CONTROL_KEY, b"start")
-        time.sleep(FAULT_SECONDS + 2.0)  # the faults, then two seconds of a clean link
-        t_end = time.monotonic()
-        facts = fn.sim_facts(session, f"{fn.RAW}/{fn.KEYS.sim}")
-        code, _ = fleet.stop("relay")
-        assert code == 0
-        assert fleet.running("executor") and fleet.running("sim")
+    rec = fn.Recorder(system.session)
+    fn.serve_tube(system.session, scene.tube_bytes)
+    system.start("sim", fn.sim_argv(port, scene, config=fn.namespace_config(tmp_path)))
+    system.start("relay", relay)
+    system.start("executor", fn.executor_argv(port))
+    system.wait_alive(["robot", "executor"], timeout=60.0)
+    rec.wait_status(fn.tracking, timeout=60.0, what="tracking")
+    time.sleep(1.0)
+    t0 = time.monotonic()
+    system.session.put(fn.CONTROL_KEY, b"start")
+    time.sleep(FAULT_SECONDS + 2.0)  # the faults, then two seconds of a clean link
+    t_end = time.monotonic()
+    facts = fn.sim_facts(system.session, f"{fn.RAW}/{fn.KEYS.sim}")
+    assert system.stop("relay").code == 0
+    assert system.running("executor") and system.running("sim")
     relayed = json.loads(report.read_text())
 
     # the faults happened as specified
@@ -115,46 +112,45 @@ def test_lossy_jittery_stalled_state_stream(scene, robot, tmp_path):
 
 
 def test_states_from_the_past_are_ignored_and_one_from_the_future_does_not_lock_out(
-    scene, robot, tmp_path
+    scene, robot, system
 ):
-    port = bus.free_tcp_port()
-    with fn.router_session(port) as session, fn.Fleet(tmp_path / "logs") as fleet:
-        rec = fn.Recorder(session, states=True)
-        fn.serve_tube(session, scene.tube_bytes)
-        fleet.start("sim", fn.sim_argv(port, scene))
-        fleet.start("executor", fn.executor_argv(port))
-        assert bus.wait_alive(session, fn.ROBOT, ["robot", "executor"], timeout=60.0) == set()
-        rec.wait_status(fn.tracking, timeout=60.0, what="tracking")
-        time.sleep(1.0)
-        real = rec.state_list()[-1]
+    session = system.session
+    rec = fn.Recorder(session, states=True)
+    fn.serve_tube(session, scene.tube_bytes)
+    system.start("sim", fn.sim_argv(system.port, scene))
+    system.start("executor", fn.executor_argv(system.port))
+    system.wait_alive(["robot", "executor"], timeout=60.0)
+    rec.wait_status(fn.tracking, timeout=60.0, what="tracking")
+    time.sleep(1.0)
+    real = rec.state_list()[-1]
 
-        # a state from the past (a robot's clock glitch, a replay): ignored, never answered
-        old = RobotState(real.stamp - 0.5, real.q, real.v)
-        t_old = time.monotonic()
-        for _ in range(5):
-            session.put(fn.KEYS.state, codec.encode_state(old))
-            time.sleep(0.01)
-        time.sleep(0.5)
-        answered_old = [c for c in rec.command_list(t_old) if c.stamp == old.stamp]
-        assert answered_old == [], "a state from the past was answered"
-        msg = rec.newest_status()
-        assert msg.extra.get("states_out_of_order", 0) >= 1, msg.extra
+    # a state from the past (a robot's clock glitch, a replay): ignored, never answered
+    old = RobotState(real.stamp - 0.5, real.q, real.v)
+    t_old = time.monotonic()
+    for _ in range(5):
+        session.put(fn.KEYS.state, codec.encode_state(old))
+        time.sleep(0.01)
+    time.sleep(0.5)
+    answered_old = [c for c in rec.command_list(t_old) if c.stamp == old.stamp]
+    assert answered_old == [], "a state from the past was answered"
+    msg = rec.newest_status()
+    assert msg.extra.get("states_out_of_order", 0) >= 1, msg.extra
 
-        # one state 1000 s in the future: the real stream must not be locked out by it
-        future = RobotState(real.stamp + 1000.0, real.q, real.v)
-        t_future = time.monotonic()
-        session.put(fn.KEYS.state, codec.encode_state(future))
-        time.sleep(1.0)
-        newest_real = rec.state_list()[-1]
-        back = rec.wait_status(
-            lambda m: m.status.mode == "tracking" and abs(m.status.stamp - newest_real.stamp) < 0.5,
-            timeout=1.0,
-            since=t_future + 0.5,
-            what="tracking on the real stream again",
-        )
-        assert back[1].status.stamp < future.stamp
-        commands = rec.command_list(t_future + 0.5)
-        assert commands and all(c.stamp < future.stamp for c in commands)
-        check = fn.check_commands(rec.command_list(t_old), robot.limits)
-        assert check.within_limits(), check.worst
-        assert fleet.running("executor")
+    # one state 1000 s in the future: the real stream must not be locked out by it
+    future = RobotState(real.stamp + 1000.0, real.q, real.v)
+    t_future = time.monotonic()
+    session.put(fn.KEYS.state, codec.encode_state(future))
+    time.sleep(1.0)
+    newest_real = rec.state_list()[-1]
+    back = rec.wait_status(
+        lambda m: m.status.mode == "tracking" and abs(m.status.stamp - newest_real.stamp) < 0.5,
+        timeout=1.0,
+        since=t_future + 0.5,
+        what="tracking on the real stream again",
+    )
+    assert back[1].status.stamp < future.stamp
+    commands = rec.command_list(t_future + 0.5)
+    assert commands and all(c.stamp < future.stamp for c in commands)
+    check = fn.check_commands(rec.command_list(t_old), robot.limits)
+    assert check.within_limits(), check.worst
+    assert system.running("executor")

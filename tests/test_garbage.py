@@ -26,7 +26,6 @@ import numpy as np
 import pytest
 
 import robot_models
-from learner import bus
 
 RATE = 1000.0
 SECONDS = 5.0
@@ -37,88 +36,82 @@ def scene(tmp_path_factory):
     return fn.write_scene(tmp_path_factory.mktemp("garbage_scene"))
 
 
-def _start(fleet, session, rec, scene, port, *extra):
-    fn.serve_tube(session, scene.tube_bytes)
-    fleet.start("sim", fn.sim_argv(port, scene))
+def _start(system, rec, scene, *extra):
+    fn.serve_tube(system.session, scene.tube_bytes)
+    system.start("sim", fn.sim_argv(system.port, scene))
     for name, argv in extra:
-        fleet.start(name, argv)
-    fleet.start("executor", fn.executor_argv(port))
-    assert bus.wait_alive(session, fn.ROBOT, ["robot", "executor"], timeout=60.0) == set()
+        system.start(name, argv)
+    system.start("executor", fn.executor_argv(system.port))
+    system.wait_alive(["robot", "executor"], timeout=60.0)
     return rec.wait_status(fn.tracking, timeout=60.0, what="tracking")
 
 
-def test_every_kind_of_garbage_is_rejected_with_its_reason(scene, tmp_path):
+def _rejected_one_by_one(system, rec, topic, garbage):
+    """Put each payload of ``garbage`` on ``topic``: each one counted once, with its reason.
+
+    Returns the status that counted each.
+    """
+    counted = []
+    for g in garbage:
+        n = rec.newest_status().extra[f"{topic}s_rejected"]
+        t = time.monotonic()
+        system.session.put(fn.KEYS.topic(topic), g.payload)
+        _, msg = rec.wait_status(
+            lambda m, n=n: m.extra[f"{topic}s_rejected"] > n,
+            timeout=5.0,
+            since=t,
+            what=f"the {topic} '{g.name}' rejected",
+        )
+        assert msg.extra[f"{topic}s_rejected"] == n + 1, g.name
+        # the reason: kept in extra.state_rejected and extra.tube_rejected
+        reason = msg.extra.get(f"{topic}_rejected", "")
+        assert g.reason in reason, (g.name, msg.extra, msg.status.last_error)
+        counted.append(msg)
+    return counted
+
+
+def test_every_kind_of_garbage_is_rejected_with_its_reason(scene, system):
     robot = robot_models.load("athlete")
     rng = np.random.default_rng(3)
-    port = bus.free_tcp_port()
-    with fn.router_session(port) as session, fn.Fleet(tmp_path / "logs") as fleet:
-        rec = fn.Recorder(session)
-        t0, first = _start(fleet, session, rec, scene, port)
-        tube_id = first.status.tube_id
-        for garbage in fn.garbage_states(rng):
-            n = rec.newest_status().extra["states_rejected"]
-            t = time.monotonic()
-            session.put(fn.KEYS.state, garbage.payload)
-            _, msg = rec.wait_status(
-                lambda m, n=n: m.extra["states_rejected"] > n,
-                timeout=5.0,
-                since=t,
-                what=f"the state '{garbage.name}' rejected",
-            )
-            assert msg.extra["states_rejected"] == n + 1
-            # the reason: kept in extra.state_rejected (as extra.tube_rejected for tubes)
-            reason = msg.extra.get("state_rejected", "")
-            assert garbage.reason in reason, (garbage.name, msg.extra, msg.status.last_error)
-        for garbage in fn.garbage_tubes(scene.tube_bytes, rng):
-            n = rec.newest_status().extra["tubes_rejected"]
-            t = time.monotonic()
-            session.put(fn.KEYS.tube, garbage.payload)
-            _, msg = rec.wait_status(
-                lambda m, n=n: m.extra["tubes_rejected"] > n,
-                timeout=5.0,
-                since=t,
-                what=f"the tube '{garbage.name}' rejected",
-            )
-            assert garbage.reason in msg.extra["tube_rejected"], (garbage.name, msg.extra)
-            assert msg.extra["tubes_rejected"] == n + 1
-            assert msg.status.tube_id == tube_id
-        t_end = time.monotonic()
-        assert fleet.running("executor")
-        last = rec.newest_status()
-        code, took = fleet.stop("executor")
-        assert code == 0 and took < 2.0
+    rec = fn.Recorder(system.session)
+    t0, first = _start(system, rec, scene)
+    tube_id = first.status.tube_id
+    _rejected_one_by_one(system, rec, "state", fn.garbage_states(rng))
+    tubes = _rejected_one_by_one(system, rec, "tube", fn.garbage_tubes(scene.tube_bytes, rng))
+    assert [m.status.tube_id for m in tubes] == [tube_id] * len(tubes)
+    t_end = time.monotonic()
+    assert system.running("executor")
+    last = rec.newest_status()
+    system.stop_cleanly("executor", within=2.0)
     assert last.status.mode in ("tracking", "recovering") and last.status.tube_id == tube_id
     check = fn.check_commands(rec.command_list(t0, t_end), robot.limits)
     assert check.within_limits(), check.worst
 
 
-def test_garbage_at_high_rate_keeps_the_control_loop_running_within_limits(scene, tmp_path):
+def test_garbage_at_high_rate_keeps_the_control_loop_running_within_limits(scene, system, tmp_path):
     robot = robot_models.load("athlete")
     (tmp_path / "tube.json").write_bytes(scene.tube_bytes)
     report = tmp_path / "garbage.json"
-    port = bus.free_tcp_port()
     garbage = fn.helper(
-        "garbage", "--port", str(port), "--keys", "state,tube,alive", "--rate", str(RATE),
+        "garbage", "--port", str(system.port), "--keys", "state,tube,alive", "--rate", str(RATE),
         "--seconds", str(SECONDS), "--valid-tube", str(tmp_path / "tube.json"),
         "--report", str(report),
     )  # fmt: skip
-    with fn.router_session(port) as session, fn.Fleet(tmp_path / "logs") as fleet:
-        rec = fn.Recorder(session)
-        _, first = _start(fleet, session, rec, scene, port, ("garbage", garbage))
-        assert bus.wait_alive(session, fn.ROBOT, ["operator"], timeout=30.0) == set()
-        time.sleep(1.0)
-        t0 = time.monotonic()
-        before = rec.newest_status()
-        session.put(fn.CONTROL_KEY, b"start")
-        fleet.procs["garbage"].wait(timeout=SECONDS + 30.0)
-        t1 = time.monotonic()
-        time.sleep(1.0)
-        t_end = time.monotonic()
-        assert fleet.running("executor") and fleet.running("sim")
-        after = rec.newest_status()
-        code, took = fleet.stop("executor")
-        assert code == 0 and took < 2.0
-        log_lines = [line for line in fleet.log("executor").splitlines() if "rejected" in line]
+    rec = fn.Recorder(system.session)
+    _, first = _start(system, rec, scene, ("garbage", garbage))
+    system.wait_alive(["operator"], timeout=30.0)
+    time.sleep(1.0)
+    t0 = time.monotonic()
+    before = rec.newest_status()
+    system.session.put(fn.CONTROL_KEY, b"start")
+    assert system.wait_exit("garbage", timeout=SECONDS + 30.0) == 0
+    t1 = time.monotonic()
+    time.sleep(1.0)
+    t_end = time.monotonic()
+    assert system.running("executor") and system.running("sim")
+    after = rec.newest_status()
+    system.stop_cleanly("executor", within=2.0)
+    log_lines = [line for line in system.output("executor").splitlines() if "rejected" in line]
     sent = json.loads(report.read_text())
     assert sent["puts"] == int(RATE * SECONDS)
     assert sent["end"] - sent["start"] < 1.2 * SECONDS

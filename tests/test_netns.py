@@ -15,14 +15,13 @@ routes at the Zenoh level (no IP forwarding). Needs root and iproute2 (CI runs a
 import json
 import os
 import shutil
-import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from processes import pft
 
 from learner import sim3d
 from learner.environment_file import write_environment
@@ -47,13 +46,17 @@ def ip(*args):
 
 
 class Lab:
-    """Four host namespaces and a router namespace joined by veth pairs."""
+    """Four host namespaces and a router namespace joined by veth pairs.
 
-    def __init__(self):
+    Args:
+        procs: the processes of the test (:class:`processes.Processes`), run on the hosts.
+    """
+
+    def __init__(self, procs):
         tag = f"{os.getpid() % 100000}"
         self.router = f"pft{tag}-router"
         self.ns = {h: f"pft{tag}-{h}" for h in HOSTS}
-        self.procs = []
+        self.procs = procs
 
     def router_address(self, host):
         return f"10.213.{HOSTS.index(host) + 1}.1"
@@ -65,44 +68,28 @@ class Lab:
             ns = self.ns[host]
             ip("netns", "add", ns)
             ip("-n", ns, "link", "set", "lo", "up")
-            ip(
-                "link",
-                "add",
-                f"r{i}",
-                "netns",
-                self.router,
-                "type",
-                "veth",
-                "peer",
-                "name",
-                "eth0",
-                "netns",
-                ns,
-            )
+            veth = ["type", "veth", "peer", "name", "eth0", "netns", ns]
+            ip("link", "add", f"r{i}", "netns", self.router, *veth)
             ip("-n", self.router, "addr", "add", f"10.213.{i}.1/30", "dev", f"r{i}")
             ip("-n", ns, "addr", "add", f"10.213.{i}.2/30", "dev", "eth0")
             ip("-n", self.router, "link", "set", f"r{i}", "up")
             ip("-n", ns, "link", "set", "eth0", "up")
 
-    def run(self, host, argv, **kw):
+    def run(self, name, host, argv):
+        """Start ``argv`` as process ``name`` on ``host`` ("router" or one of HOSTS)."""
         ns = self.router if host == "router" else self.ns[host]
-        proc = subprocess.Popen(["ip", "netns", "exec", ns, *argv], **kw)
-        self.procs.append(proc)
-        return proc
+        self.procs.start(name, ["ip", "netns", "exec", ns, *argv])
 
     def down(self):
-        for proc in self.procs:
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait()
+        self.procs.close()
         for ns in [self.router, *self.ns.values()]:
             subprocess.run(["ip", "netns", "del", ns], capture_output=True)
 
 
 @pytest.fixture
-def lab():
+def lab(procs):
     _require_root_and_ip()
-    lab = Lab()
+    lab = Lab(procs)
     try:
         lab.up()
         yield lab
@@ -110,98 +97,65 @@ def lab():
         lab.down()
 
 
-def pft(*args):
-    return [sys.executable, "-m", "learner.cli", *args]
-
-
 def host_bus(lab, host, role):
     return [
-        "--config",
-        str(DEPLOY / f"{role}.json5"),
-        "--connect",
-        f"tcp/{lab.router_address(host)}:{PORT}",
-        "--connect-timeout",
-        "20",
-    ]
+        "--config", str(DEPLOY / f"{role}.json5"),
+        "--connect", f"tcp/{lab.router_address(host)}:{PORT}",
+        "--connect-timeout", "20",
+    ]  # fmt: skip
 
 
 def start_router(lab):
-    router = lab.run(
-        "router",
-        [sys.executable, "-m", "learner.commands.router", "--config", str(DEPLOY / "router.json5")],
-    )
-    return router
+    router = [sys.executable, "-m", "learner.commands.router"]
+    lab.run("router", "router", [*router, "--config", str(DEPLOY / "router.json5")])
 
 
-def sigterm_all(procs, limit=2.0):
-    t0 = time.monotonic()
-    for p in procs:
-        p.send_signal(signal.SIGTERM)
-    took = {}
-    for p in procs:
-        code = p.wait(timeout=10)
-        took[p.pid] = (code, time.monotonic() - t0)
-    return took
+def start_learner(lab, root):
+    """``pft learner`` of the demonstrations ``root/demos`` for ``root/env.json``."""
+    argv = pft(
+        "learner", "--demos", str(root / "demos"), "--environment", str(root / "env.json"),
+        "--no-progress", *host_bus(lab, "learner", "learner"),
+    )  # fmt: skip
+    lab.run("learner", "learner", argv)
+
+
+def stop_cleanly(lab, names):
+    """SIGTERM each process in turn (the router last): each exits with 0 within 2 s."""
+    for name in names:
+        lab.procs.stop_cleanly(name, within=2.0)
+
+
+PROBE = """
+import sys, time
+from learner import bus
+from learner.tube import tube_from_json
+opts = bus.BusOptions(config_file=sys.argv[1], connect=(sys.argv[2],), connect_timeout=20)
+with bus.open_session(opts) as s:
+    missing = bus.wait_alive(s, 'athlete', ['learner', 'router'], timeout=40)
+    assert not missing, missing
+    for r in s.get('pft/athlete/tube', timeout=10):
+        print('tube', tube_from_json(r.ok.payload.to_bytes()).n_steps, flush=True)
+"""
 
 
 def test_hosts_reach_each_other_only_through_the_router(lab, tmp_path):
     sim3d.write_set(tmp_path / "demos", 5, seed=1)
     write_environment(tmp_path / "env.json", sim3d.random_environment(np.random.default_rng(5)))
-    router = start_router(lab)
-    learner = lab.run(
-        "learner",
-        pft(
-            "learner",
-            "--demos",
-            str(tmp_path / "demos"),
-            "--environment",
-            str(tmp_path / "env.json"),
-            "--no-progress",
-            *host_bus(lab, "learner", "learner"),
-        ),
-    )
-    probe_code = (
-        "import sys, time\n"
-        "from learner import bus\n"
-        "from learner.tube import tube_from_json\n"
-        "opts = bus.BusOptions(config_file=sys.argv[1], connect=(sys.argv[2],),"
-        " connect_timeout=20)\n"
-        "with bus.open_session(opts) as s:\n"
-        "    missing = bus.wait_alive(s, 'athlete', ['learner', 'router'], timeout=40)\n"
-        "    assert not missing, missing\n"
-        "    for r in s.get('pft/athlete/tube', timeout=10):\n"
-        "        print('tube', tube_from_json(r.ok.payload.to_bytes()).n_steps, flush=True)\n"
-    )
-    probe = lab.run(
-        "executor",
-        [
-            sys.executable,
-            "-c",
-            probe_code,
-            str(DEPLOY / "executor.json5"),
-            f"tcp/{lab.router_address('executor')}:{PORT}",
-        ],
-        stdout=subprocess.PIPE,
-        text=True,
-    )
-    out, _ = probe.communicate(timeout=90)
-    assert probe.returncode == 0
-    assert out.startswith("tube ") and int(out.split()[1]) > 100
+    start_router(lab)
+    start_learner(lab, tmp_path)
+    endpoint = f"tcp/{lab.router_address('executor')}:{PORT}"
+    probe = [sys.executable, "-c", PROBE, str(DEPLOY / "executor.json5"), endpoint]
+    lab.run("probe", "executor", probe)
+    assert lab.procs.wait_exit("probe", timeout=90) == 0
+    # its output mixes stdout and stderr: the answer is the line "tube N_STEPS"
+    answers = [line.split() for line in lab.procs.output("probe").splitlines()]
+    steps = [int(words[1]) for words in answers if len(words) == 2 and words[0] == "tube"]
+    assert steps and steps[0] > 100, lab.procs.output("probe")
     # the executor host has no route to the learner host
-    ping = lab.run(
-        "executor",
-        [
-            sys.executable,
-            "-c",
-            "import socket; s = socket.socket(); s.settimeout(1); s.connect(('10.213.1.2', 7447))",
-        ],
-        stderr=subprocess.PIPE,
-    )
-    ping.wait(timeout=10)
-    assert ping.returncode != 0
-    took = sigterm_all([learner, router])
-    for code, seconds in took.values():
-        assert code == 0 and seconds < 2.0
+    ping = "import socket; s = socket.socket(); s.settimeout(1); s.connect(('10.213.1.2', 7447))"
+    lab.run("ping", "executor", [sys.executable, "-c", ping])
+    assert lab.procs.wait_exit("ping", timeout=10) != 0
+    stop_cleanly(lab, ["learner", "router"])
 
 
 @pytest.mark.slow
@@ -211,59 +165,25 @@ def test_the_task_across_three_hosts(lab, tmp_path):
     sim3d.write_set(tmp_path / "demos", 5, seed=3)
     env = sim3d.random_environment(np.random.default_rng([3, 17]))
     write_environment(tmp_path / "env.json", env)
-    router = start_router(lab)
-    demo = lab.run(
-        "operator",
-        pft(
-            "demo",
-            "--external",
-            "--out",
-            str(tmp_path / "out"),
-            "--no-progress",
-            "--timeout",
-            "100",
-            *host_bus(lab, "operator", "executor"),
-        ),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
-    line = demo.stdout.readline()
-    assert line.strip() == "demo: watching", line
-    services = [
-        lab.run(
-            "learner",
-            pft(
-                "learner",
-                "--demos",
-                str(tmp_path / "demos"),
-                "--environment",
-                str(tmp_path / "env.json"),
-                "--no-progress",
-                *host_bus(lab, "learner", "learner"),
-            ),
-        ),
-        lab.run(
-            "robot",
-            pft(
-                "sim",
-                "--environment",
-                str(tmp_path / "env.json"),
-                "--time-scale",
-                "2.5",
-                "--lockstep",
-                *host_bus(lab, "robot", "robot"),
-            ),
-        ),
-        lab.run("executor", pft("executor", *host_bus(lab, "executor", "executor"))),
-    ]
-    out, _ = demo.communicate(timeout=150)
-    assert demo.returncode == 0, out
+    start_router(lab)
+    demo = pft(
+        "demo", "--external", "--out", str(tmp_path / "out"), "--no-progress",
+        "--timeout", "100", *host_bus(lab, "operator", "executor"),
+    )  # fmt: skip
+    lab.run("demo", "operator", demo)
+    lab.procs.wait_for_output("demo", "demo: watching\n", timeout=60)
+    assert "demo: watching" in lab.procs.output("demo").splitlines()
+    start_learner(lab, tmp_path)
+    sim = pft(
+        "sim", "--environment", str(tmp_path / "env.json"), "--time-scale", "2.5",
+        "--lockstep", *host_bus(lab, "robot", "robot"),
+    )  # fmt: skip
+    lab.run("robot", "robot", sim)
+    lab.run("executor", "executor", pft("executor", *host_bus(lab, "executor", "executor")))
+    assert lab.procs.wait_exit("demo", timeout=150) == 0
     report = json.loads((tmp_path / "out" / "report.json").read_text())
     assert report["success"] is True
     assert report["push"]["left_tube"] is True
     assert report["push"]["recovery_time_s"] <= 5.0
     assert report["box_state"] == "platform"
-    took = sigterm_all([*services, router])
-    for code, seconds in took.values():
-        assert code == 0 and seconds < 2.0
+    stop_cleanly(lab, ["learner", "robot", "executor", "router"])

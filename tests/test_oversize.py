@@ -20,6 +20,7 @@ import time
 import faultnet as fn
 import pytest
 import zenoh
+from processes import LoopbackSystem
 
 import robot_models
 from learner import bus
@@ -42,10 +43,6 @@ def test_payloads_beyond_the_cap_and_beyond_the_transport_limit(scenes, tmp_path
     assert cap < cap + 1 < bus.max_message_size() < 20 * 2**20 < LIMIT
     config = tmp_path / "router.json5"
     config.write_text(json.dumps({"transport": {"link": {"rx": {"max_message_size": LIMIT}}}}))
-    port = bus.free_tcp_port()
-    router = bus.BusOptions(
-        config_file=config, mode="router", listen=(f"tcp/127.0.0.1:{port}",), multicast=False
-    )
     withdrawn: list[float] = []
 
     def on_alive(sample: zenoh.Sample) -> None:
@@ -53,13 +50,14 @@ def test_payloads_beyond_the_cap_and_beyond_the_transport_limit(scenes, tmp_path
             withdrawn.append(time.monotonic())
 
     block = zenoh.CongestionControl.BLOCK  # the router's own queue must not drop it first
-    with bus.open_session(router) as session, fn.Fleet(tmp_path / "logs") as fleet:
+    with LoopbackSystem(tmp_path / "logs", config_file=config) as system:
+        session = system.session
         rec = fn.Recorder(session)
         session.liveliness().declare_subscriber(fn.KEYS.alive("executor"), on_alive)
         fn.serve_tube(session, first.tube_bytes)
-        fleet.start("sim", fn.sim_argv(port, first))
-        fleet.start("executor", fn.executor_argv(port))
-        assert bus.wait_alive(session, fn.ROBOT, ["robot", "executor"], timeout=60.0) == set()
+        system.start("sim", fn.sim_argv(system.port, first))
+        system.start("executor", fn.executor_argv(system.port))
+        system.wait_alive(["robot", "executor"], timeout=60.0)
         t0, start = rec.wait_status(fn.tracking, timeout=60.0, what="tracking")
         assert start.status.tube_id == first.tube.id()
 
@@ -78,7 +76,7 @@ def test_payloads_beyond_the_cap_and_beyond_the_transport_limit(scenes, tmp_path
         session.put(fn.KEYS.tube, b"{" * (20 * 2**20), congestion_control=block)
         time.sleep(3.0)
         after_big = rec.newest_status()
-        assert fleet.running("executor")
+        assert system.running("executor")
         assert after_big.extra["tubes_rejected"] == 1 and after_big.extra["tubes"] == 1
         assert after_big.status.tube_id == first.tube.id()
 
@@ -93,10 +91,9 @@ def test_payloads_beyond_the_cap_and_beyond_the_transport_limit(scenes, tmp_path
         )
         time.sleep(1.0)
         t_end = time.monotonic()
-        assert fleet.running("executor") and fleet.running("sim")
+        assert system.running("executor") and system.running("sim")
         assert withdrawn == []  # the daemon's link was never closed
-        code, took = fleet.stop("executor")
-        assert code == 0 and took < 2.0
+        system.stop_cleanly("executor", within=2.0)
     assert switched.extra["tubes"] == 2 and switched.extra["tubes_rejected"] == 1
     # the control loop never stopped
     times = rec.command_times(t0, t_end)

@@ -111,40 +111,40 @@ def _counted(log: str) -> dict[str, list[tuple[int, float]]]:
     return out
 
 
-def test_a_garbage_burst_costs_the_daemon_a_few_log_lines_that_count_every_rejection(tmp_path):
+def test_a_garbage_burst_costs_the_daemon_a_few_log_lines_that_count_every_rejection(
+    system, tmp_path
+):
     rng = np.random.default_rng(11)
     states = [g.payload for g in fn.garbage_states(rng)]
     valid = fn.write_scene(tmp_path / "scene").tube_bytes
     tubes = [g.payload for g in fn.garbage_tubes(valid, rng) if g.name != "oversized"]
-    port = bus.free_tcp_port()
-    with fn.router_session(port) as session, fn.Fleet(tmp_path / "logs") as fleet:
-        rec = fn.Recorder(session)
-        fleet.start("executor", fn.executor_argv(port))
-        assert bus.wait_alive(session, fn.ROBOT, ["executor"], timeout=60.0) == set()
-        rec.wait_status(lambda m: m.status.mode == "idle", timeout=30.0, what="idle")
-        state_pub = session.declare_publisher(
-            fn.KEYS.state, congestion_control=zenoh.CongestionControl.BLOCK
-        )
-        n = int(RATE * BURST)
-        t0 = time.monotonic()
-        for k in range(n):
-            state_pub.put(states[k % len(states)])
-            if k % 100 == 0:
-                session.put(fn.KEYS.tube, tubes[(k // 100) % len(tubes)])
-            delay = t0 + (k + 1) / RATE - time.monotonic()
-            if delay > 0:
-                time.sleep(delay)
-        burst = time.monotonic() - t0
-        _, last = rec.wait_status(
-            lambda m: m.extra["states_rejected"] == n,
-            timeout=10.0,
-            what=f"all {n} states rejected",
-        )
-        time.sleep(1.5)  # a quiet second: the last summaries are written
-        last = rec.newest_status()
-        code, _ = fleet.stop("executor")
-        assert code == 0
-        log = fleet.log("executor")
+    session = system.session
+    rec = fn.Recorder(session)
+    system.start("executor", fn.executor_argv(system.port))
+    system.wait_alive(["executor"], timeout=60.0)
+    rec.wait_status(lambda m: m.status.mode == "idle", timeout=30.0, what="idle")
+    state_pub = session.declare_publisher(
+        fn.KEYS.state, congestion_control=zenoh.CongestionControl.BLOCK
+    )
+    n = int(RATE * BURST)
+    t0 = time.monotonic()
+    for k in range(n):
+        state_pub.put(states[k % len(states)])
+        if k % 100 == 0:
+            session.put(fn.KEYS.tube, tubes[(k // 100) % len(tubes)])
+        delay = t0 + (k + 1) / RATE - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+    burst = time.monotonic() - t0
+    _, last = rec.wait_status(
+        lambda m: m.extra["states_rejected"] == n,
+        timeout=10.0,
+        what=f"all {n} states rejected",
+    )
+    time.sleep(1.5)  # a quiet second: the last summaries are written
+    last = rec.newest_status()
+    assert system.stop("executor").code == 0
+    log = system.output("executor")
     lines = _counted(log)
     for key, topic in ((fn.KEYS.state, "states"), (fn.KEYS.tube, "tubes")):
         counted = lines[key]

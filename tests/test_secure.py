@@ -4,6 +4,7 @@ The router runs with deploy/secure/router.json5 as written (certificate paths po
 certificates that deploy/secure/make-certs.sh makes for the test), listening on loopback.
 """
 
+import contextlib
 import subprocess
 import threading
 import time
@@ -53,6 +54,14 @@ def client(configs: Path, role: str, port: int) -> bus.BusOptions:
     )
 
 
+@contextlib.contextmanager
+def clients(secure, port, *roles):
+    """An open session of each role (its deploy/secure configuration), closed at the end."""
+    _, configs = secure
+    with contextlib.ExitStack() as stack:
+        yield [stack.enter_context(bus.open_session(client(configs, r, port))) for r in roles]
+
+
 class Inbox:
     """Collects (key, payload) of every sample on pft/**; never blocks in the callback."""
 
@@ -88,41 +97,30 @@ MARKER = {"learner": "tube", "executor": "status", "robot": "state", "operator":
 
 
 def test_only_authorised_roles_publish(secure, router):
-    _, configs = secure
     roles = ["learner", "executor", "robot", "operator"]
-    sessions = {r: bus.open_session(client(configs, r, router)) for r in roles}
-    try:
-        # an observer that never puts, so nothing reaches it by local delivery
-        with bus.open_session(client(configs, "operator", router)) as observer:
-            inbox = Inbox(observer)
-            time.sleep(0.5)
-            for role, session in sessions.items():
-                for topic in ALLOWED:
-                    session.put(f"pft/athlete/{topic}", f"{topic} from {role}".encode())
-                session.put("outside/pft", f"outside from {role}".encode())
-                # a link keeps order: once the marker (a put this role may make) has arrived,
-                # every earlier put of the same session would have arrived had it passed
-                session.put(f"pft/athlete/{MARKER[role]}", f"marker from {role}".encode())
-            for role in roles:
-                got = inbox.wait_for(
-                    (f"pft/athlete/{MARKER[role]}", f"marker from {role}".encode())
-                )
-            received = {(k.rsplit("/", 1)[-1], p.decode()) for k, p in got}
-            expected = {(t, f"{t} from {r}") for t, r in ALLOWED.items()}
-            expected |= {(MARKER[r], f"marker from {r}") for r in roles}
-            assert received == expected
-    finally:
-        for session in sessions.values():
-            session.close()
+    # the last operator is an observer that never puts, so nothing reaches it by local delivery
+    with clients(secure, router, *roles, "operator") as opened:
+        *publishers, observer = opened
+        sessions = dict(zip(roles, publishers, strict=True))
+        inbox = Inbox(observer)
+        time.sleep(0.5)
+        for role, session in sessions.items():
+            for topic in ALLOWED:
+                session.put(f"pft/athlete/{topic}", f"{topic} from {role}".encode())
+            session.put("outside/pft", f"outside from {role}".encode())
+            # a link keeps order: once the marker (a put this role may make) has arrived,
+            # every earlier put of the same session would have arrived had it passed
+            session.put(f"pft/athlete/{MARKER[role]}", f"marker from {role}".encode())
+        for role in roles:
+            got = inbox.wait_for((f"pft/athlete/{MARKER[role]}", f"marker from {role}".encode()))
+        received = {(k.rsplit("/", 1)[-1], p.decode()) for k, p in got}
+        expected = {(t, f"{t} from {r}") for t, r in ALLOWED.items()}
+        expected |= {(MARKER[r], f"marker from {r}") for r in roles}
+        assert received == expected
 
 
 def test_authorised_tube_reaches_the_executor(secure, router):
-    _, configs = secure
-    with (
-        bus.open_session(client(configs, "learner", router)) as learner,
-        bus.open_session(client(configs, "executor", router)) as executor,
-        bus.open_session(client(configs, "robot", router)) as robot,
-    ):
+    with clients(secure, router, "learner", "executor", "robot") as (learner, executor, robot):
         at_executor = Inbox(executor)
         at_robot = Inbox(robot)
         time.sleep(0.5)
@@ -137,23 +135,14 @@ def test_authorised_tube_reaches_the_executor(secure, router):
 
 
 def test_liveliness_passes_the_access_control(secure, router):
-    _, configs = secure
-    with (
-        bus.open_session(client(configs, "learner", router)) as learner,
-        bus.open_session(client(configs, "operator", router)) as operator,
-    ):
+    with clients(secure, router, "learner", "operator") as (learner, operator):
         token = learner.liveliness().declare_token(bus.Keys("athlete").alive("learner"))
         assert bus.wait_alive(operator, "athlete", ["learner"], timeout=5.0) == set()
         token.undeclare()
 
 
 def test_only_the_learner_answers_tube_queries(secure, router):
-    _, configs = secure
-    with (
-        bus.open_session(client(configs, "learner", router)) as learner,
-        bus.open_session(client(configs, "robot", router)) as robot,
-        bus.open_session(client(configs, "executor", router)) as executor,
-    ):
+    with clients(secure, router, "learner", "robot", "executor") as (learner, robot, executor):
         robot.declare_queryable("pft/athlete/tube", lambda q: q.reply(q.key_expr, b"fake"))
         learner.declare_queryable("pft/athlete/tube", lambda q: q.reply(q.key_expr, b"real"))
         time.sleep(0.5)
