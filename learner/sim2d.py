@@ -65,7 +65,7 @@ import numpy as np
 
 from learner.demonstration import EFFECTOR, Demonstration, Environment, FloatArray
 from learner.errors import LearnerError
-from learner.strokes import Recorder, carried_path, tremor
+from learner.strokes import Recorder, carried_path, scene_points, tremor
 
 REGION_SIZE = 10.0
 """Side of the square region [units]; positions lie in [0, 10]^2."""
@@ -264,16 +264,7 @@ def winding_number(points: FloatArray, center: FloatArray) -> float:
 
 
 def _check_scene(env: Environment) -> None:
-    for name in ("box", "bin", "x"):
-        if name not in env.positions:
-            raise SimulationError(
-                f"scene lacks {name!r}; it has {sorted(env.positions)} (needs box, bin, x)"
-            )
-        if np.asarray(env.positions[name]).shape != (2,):
-            raise SimulationError(
-                f"scene position {name!r} has shape {np.asarray(env.positions[name]).shape}, "
-                "expected (2,)"
-            )
+    scene_points(env, ("box", "bin", "x"), 2, SimulationError)
 
 
 def _duration(length: float, speed: float, rng: np.random.Generator) -> float:

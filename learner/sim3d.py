@@ -101,7 +101,7 @@ import numpy as np
 
 from learner.demonstration import EFFECTOR, Demonstration, Environment, FloatArray
 from learner.errors import LearnerError
-from learner.strokes import Recorder, carried_path, tremor
+from learner.strokes import Recorder, carried_path, scene_points, tremor
 
 LABEL = "box_to_platform"
 """The motion label of the demonstrations (the folder name of the set)."""
@@ -490,19 +490,8 @@ def _draw_footprint(rng: np.random.Generator, scene: TaskScene, reach: Reach) ->
 
 
 def _box_and_place(env: Environment, scene: TaskScene) -> tuple[FloatArray, FloatArray]:
-    for name in ("box", "platform"):
-        if name not in env.positions:
-            raise Sim3dError(
-                f"scene lacks {name!r}; it has {sorted(env.positions)} (needs box, platform)"
-            )
-        if np.asarray(env.positions[name]).shape != (3,):
-            raise Sim3dError(
-                f"scene position {name!r} has shape {np.asarray(env.positions[name]).shape}, "
-                "expected (3,)"
-            )
-    box = np.asarray(env.positions["box"], dtype=float)
-    place = np.asarray(env.positions["platform"], dtype=float) + scene.place_offset
-    return box, place
+    box, platform = scene_points(env, ("box", "platform"), 3, Sim3dError)
+    return box, platform + scene.place_offset
 
 
 # --------------------------------------------------------------------------------------------

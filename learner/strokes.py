@@ -4,7 +4,8 @@ A person's point-to-point movement follows a minimum-jerk speed profile (Flash &
 real strokes are uneven around it, which :func:`time_warp` adds as a smooth random monotone
 re-timing. :class:`Recorder` samples strokes and dwells at a jittered sample period into the
 nominal effector path and contact of one demonstration, :func:`tremor` is the hand's AR(1)
-tremor added on top, and :func:`carried_path` is the path of an object the hand holds.
+tremor added on top, :func:`carried_path` is the path of an object the hand holds, and
+:func:`scene_points` checks and reads the scene a demonstrator is given.
 """
 
 from __future__ import annotations
@@ -13,7 +14,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from learner.demonstration import FloatArray
+from learner.demonstration import Environment, FloatArray
+from learner.errors import LearnerError
 
 __all__ = ["Recorder", "carried_path", "min_jerk", "time_warp", "tremor"]
 
@@ -172,4 +174,34 @@ def carried_path(effector: FloatArray, start: FloatArray, grasp: int, release: i
     out[:grasp] = start
     out[grasp:release] = effector[grasp:release] + (start - effector[grasp])
     out[release:] = out[release - 1]
+    return out
+
+
+def scene_points(
+    env: Environment, names: tuple[str, ...], dim: int, error: type[LearnerError]
+) -> list[FloatArray]:
+    """The positions of the named points of a demonstrator's scene, checked.
+
+    Args:
+        env: the scene.
+        names: the points the demonstrator needs, e.g. ``("box", "platform")``.
+        dim: their dimension (2 or 3).
+        error: the simulator's error class, raised with a message naming the point.
+
+    Returns:
+        One position per name, in order, each a new array of shape (dim,).
+
+    Raises:
+        error: a point is missing or has the wrong shape.
+    """
+    out: list[FloatArray] = []
+    for name in names:
+        if name not in env.positions:
+            raise error(
+                f"scene lacks {name!r}; it has {sorted(env.positions)} (needs {', '.join(names)})"
+            )
+        p = np.array(env.positions[name], dtype=float)
+        if p.shape != (dim,):
+            raise error(f"scene position {name!r} has shape {p.shape}, expected ({dim},)")
+        out.append(p)
     return out

@@ -53,3 +53,17 @@ def test_carried_object_keeps_its_grip_offset_and_stays_where_released():
     box = carried_path(eff, np.array([1.0, -0.5]), grasp=1, release=3)
     # held from sample 1 (offset (0, -0.5) to the hand) to 2; from the release on where it was
     np.testing.assert_allclose(box, [[1, -0.5], [1, -0.5], [2, 0.5], [2, 0.5], [2, 0.5]])
+
+
+def test_scene_points_are_checked_and_named():
+    from learner.demonstration import Environment
+    from learner.errors import LearnerError
+    from learner.strokes import scene_points
+
+    env = Environment({"box": np.array([1.0, 2.0]), "bin": np.array([3.0, 4.0, 5.0])})
+    (box,) = scene_points(env, ("box",), 2, LearnerError)
+    assert box.tolist() == [1.0, 2.0]
+    with pytest.raises(LearnerError, match=r"scene lacks 'x'; it has \['bin', 'box'\]"):
+        scene_points(env, ("box", "x"), 2, LearnerError)
+    with pytest.raises(LearnerError, match=r"'bin' has shape \(3,\), expected \(2,\)"):
+        scene_points(env, ("bin",), 2, LearnerError)
