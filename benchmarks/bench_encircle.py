@@ -1,9 +1,9 @@
 """The Fig. 6 comparison: clockwise against counter-clockwise encircling, 5 seeds.
 
-Per seed, 50 scripted demonstrations of each direction (:mod:`learner.sim2d`), 30 for
+Per seed, 50 scripted demonstrations of each direction (:mod:`learner.demonstrators.sim2d`), 30 for
 training and 20 held out; every held-out case is classified by the PFT recogniser and the GMM
-baseline (:func:`learner.experiments.run_encircle`). The margin of a case is the PFT score of
-its true direction minus that of the other one [nats per tube step]; positive means right.
+baseline (:func:`learner.experiments.classification.run_encircle`). The margin of a case is the PFT
+score of its true direction minus that of the other one [nats per tube step]; positive means right.
 The paper: PFT "recognized the direction of motion in all test cases", the GMM "only slightly
 better than random chance".
 """
@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from benchmarks.common import print_table, write_json
-from learner.experiments import ENCIRCLE_MOTIONS, run_encircle
+from learner.experiments.classification import ENCIRCLE_MOTIONS, run_encircle
 
 SEEDS = (0, 1, 2, 3, 4)
 WORKERS = 2

@@ -1,6 +1,6 @@
 """One control tick of the executor on ATHLETE (and the Panda), against CasADi/IPOPT.
 
-An undisturbed closed-loop run on the simulated plant (:mod:`executor.plant`): the tool follows
+An undisturbed closed-loop run on the simulated plant (:mod:`pft.sim.plant`): the tool follows
 a 3-D tube of standard deviation 2 cm (ATHLETE; 1 cm for the Panda) along a 0.35 m path, with
 the horizon N = 10. Every tick (validate the state, forward kinematics, linearise around the
 shifted plan, update and solve the OSQP problem, check the command) is timed around
@@ -50,8 +50,8 @@ def _tube(robot: Any, start: np.ndarray, sigma: float, seconds: float) -> Any:
 def _run(name: str, configuration: str, sigma: float) -> dict[str, Any]:
     import robot_models
     from executor import Executor, ExecutorConfig
-    from executor.plant import Plant, PlantConfig
     from executor.reference import ReferenceProgram
+    from pft.sim.plant import Plant, PlantConfig
 
     robot = robot_models.load(name)
     q0 = robot.configuration(configuration)

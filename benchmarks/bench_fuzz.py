@@ -2,8 +2,8 @@
 
 The decoders are those of issue 6 ("Bad input"): tube, environment, state, command, status,
 disturbance, the demonstration CSV reader and the LASA ``.mat`` reader. The cases come from
-``tests/fuzz_strategies.py`` (shared with ``tests/test_fuzz_decoders.py``, which runs a few
-hundred per decoder): valid documents from generators (which must be accepted and decoded
+``tests/fuzz/fuzz_strategies.py`` (shared with ``tests/fuzz/test_fuzz_decoders.py``, which runs a
+few hundred per decoder): valid documents from generators (which must be accepted and decoded
 exactly) and their mutations (truncated, oversize, wrong types at every JSON path, NaN and
 infinities, huge integers, wrong shapes, non-SPD covariances, times going backwards, unknown
 schema versions, nesting 10^5 levels deep, random bytes, invalid UTF-8, corrupted real LASA
@@ -40,9 +40,9 @@ from typing import Any
 
 import numpy as np
 from hypothesis import HealthCheck, Phase, given, seed, settings
+from tests.fuzz_strategies import Case, Decoder, Outcome, decoders, run_case
 
 from benchmarks.common import print_table, write_json
-from tests.fuzz_strategies import Case, Decoder, Outcome, decoders, run_case
 
 CASES_PER_DECODER = 10_000
 SEED = 20_110_509

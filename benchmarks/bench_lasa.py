@@ -3,8 +3,8 @@
 Twelve shapes of 7 demonstrations each (11 single-pattern shapes and ``Multi_Models_1``,
 which is split into pattern sub-tubes by :mod:`learner.multimodel`); every demonstration is
 held out in turn, the recognisers are trained on all the others, and the held-out one is
-classified among the 12 shapes (:func:`learner.experiments.run_lasa`). Reproduction error:
-DTW cost between the held-out demonstration and its own shape's tube mean (PFT) or GMM/GMR
+classified among the 12 shapes (:func:`learner.experiments.classification.run_lasa`). Reproduction
+error: DTW cost between the held-out demonstration and its own shape's tube mean (PFT) or GMM/GMR
 path (baseline), divided by its number of samples [dataset units]. Run on the full 1000-sample
 strokes and on every 4th sample.
 
@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.common import print_table, write_json
-from learner.experiments import format_lasa, run_lasa
+from learner.experiments.classification import format_lasa, run_lasa
 
 LASA_DIR = Path(__file__).resolve().parents[1].parent / "shared" / "datasets" / "lasa"
 STRIDES = (1, 4)

@@ -3,8 +3,8 @@
 Cases (medians and p99 over repeated calls in one process, after warm-up):
 
 * ``make_pft 30x~200``: a tube for a new scene from 30 simulated "move the box to the bin"
-  demonstrations of about 200 samples (:mod:`learner.sim2d`), variables given; the default
-  uses the 10 most similarly initialised ones. ``learn_pft`` adds the motion-variable
+  demonstrations of about 200 samples (:mod:`learner.demonstrators.sim2d`), variables given; the
+  default uses the 10 most similarly initialised ones. ``learn_pft`` adds the motion-variable
   identification (Algorithm 1). Target: 50 ms.
 * ``make_pft LASA 7x1000``: a tube from the seven 1000-sample demonstrations of LASA
   ``GShape`` (``learn_pft`` too). Target: 150 ms.
@@ -19,7 +19,7 @@ distances of every LASA shape and of its leave-one-out folds (:mod:`learner.mult
 default split at 2.0).
 
 LASA data: ``../shared/datasets/lasa`` next to the project (read with
-:func:`learner.lasa.read_lasa`); the LASA rows are skipped with a note when it is absent.
+:func:`learner.io.lasa.read_lasa`); the LASA rows are skipped with a note when it is absent.
 """
 
 from __future__ import annotations
@@ -28,12 +28,12 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.common import print_table, summary_ms, time_calls, write_json
-from learner import sim2d
+from learner.construction import learn_pft, make_pft
 from learner.demonstration import Environment
+from learner.demonstrators import sim2d
 from learner.dtw import warm_up
 from learner.motion_vars import analyze_motion_variables, identify_motion_variables
 from learner.multimodel import split_patterns
-from learner.pft import learn_pft, make_pft
 from learner.recognition import Recognizer
 
 LASA_DIR = Path(__file__).resolve().parents[1].parent / "shared" / "datasets" / "lasa"
@@ -64,7 +64,7 @@ def _timing_rows() -> tuple[list[list[object]], dict[str, Any]]:
     ]
     lasa_path = LASA_DIR / "GShape.mat"
     if lasa_path.is_file():
-        from learner.lasa import read_lasa
+        from learner.io.lasa import read_lasa
 
         lasa = read_lasa(lasa_path)
         lasa_vars = identify_motion_variables(lasa)
@@ -113,7 +113,7 @@ def _gap_rows() -> tuple[list[list[object]], dict[str, Any]]:
     out: dict[str, Any] = {}
     if not LASA_DIR.is_dir():
         return rows, out
-    from learner.lasa import read_lasa
+    from learner.io.lasa import read_lasa
 
     for path in sorted(LASA_DIR.glob("*.mat")):
         demos = read_lasa(path)

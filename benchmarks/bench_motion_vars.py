@@ -1,9 +1,10 @@
 """Motion variables found on fresh simulated demonstration sets: how often exactly right.
 
-For every motion of :mod:`learner.sim2d`, 100 independent draws of 30 fresh demonstrations
-(seeds 10000..10099) go through :func:`learner.motion_vars.identify_motion_variables`, and a
-draw counts as right when the relevant variables are *exactly* the intended ones, no more, no
-fewer (key 1 is the grasp, key 2 the release; position variables only):
+For every motion of :mod:`learner.demonstrators.sim2d`, 100 independent draws of 30 fresh
+demonstrations (seeds 10000..10099) go through
+:func:`learner.motion_vars.identify_motion_variables`, and a draw counts as right when the relevant
+variables are *exactly* the intended ones, no more, no fewer (key 1 is the grasp, key 2 the
+release; position variables only):
 
 - ``to_bin``: effector at the box at the grasp, at the bin at the release;
 - ``left_one``: at the box at the grasp, displaced by (-1, 0) from the grasp at the release;
@@ -24,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from benchmarks.common import print_table, write_json
-from learner import sim2d
+from learner.demonstrators import sim2d
 from learner.motion_vars import MotionVariable, identify_motion_variables
 
 N_DRAWS = 100

@@ -1,6 +1,6 @@
 """The disturbance-recovery harness at scale: the box-to-platform task on ATHLETE, pushed.
 
-Runs :func:`executor.recovery.run` (the same code as ``pft recovery``) for
+Runs :func:`pft.recovery.run` (the same code as ``pft recovery``) for
 ``PFT_RECOVERY_TRIALS`` trials (default 200, the issue's figure) on ``PFT_RECOVERY_JOBS``
 worker processes (default: all cores), prints one row per push size class, the targets, and
 the wall time, and writes everything to ``bench_out/bench_recovery.json``.
@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.common import print_table, write_json
-from executor import recovery as harness
+from pft import recovery as harness
 
 
 def main(out_dir: Path) -> dict[str, Any]:

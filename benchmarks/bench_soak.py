@@ -30,7 +30,7 @@ MPC executor and its solver are built) and the first repetition of the task; the
 switch comes after it, past the baseline, so whatever a switch costs counts as growth. With
 Zenoh's shared memory on, that switch cost 19.4 MiB (the sender's 16 MiB pool, its 1.25 MiB
 metadata segment and 2 MiB of buffers, mapped into the daemon at the second tube payload and
-never unmapped); it is off on the bus (:func:`learner.bus.bus_defaults`), and the
+never unmapped); it is off on the bus (:func:`pft.bus.bus_defaults`), and the
 shared-memory figure shows it stays at 0.
 
     python -m benchmarks bench_soak                        # ten minutes (make bench)
@@ -58,8 +58,7 @@ import numpy as np
 import zenoh
 
 from benchmarks.common import print_table, write_json
-from executor import codec
-from learner import bus
+from pft import bus, codec
 
 DEFAULT_SECONDS: Final = 600.0
 """Duration of the soak [s] (``PFT_SOAK_SECONDS`` overrides it)."""
@@ -140,17 +139,17 @@ def _stop(proc: subprocess.Popen[bytes] | None) -> None:
 
 def _scene(folder: Path) -> tuple[Path, list[tuple[str, bytes]]]:
     """The environment file and two tubes (id, payload) of the box-to-platform scene."""
-    from learner import sim3d
-    from learner.environment_file import write_environment
-    from learner.pft import learn_pft
+    from learner.construction import learn_pft
+    from learner.io.environment_file import write_environment
     from learner.tube import tube_to_json
+    from pft.sim import box_task
 
-    env = sim3d.random_environment(np.random.default_rng(5))
+    env = box_task.random_environment(np.random.default_rng(5))
     env_path = folder / "environment.json"
     write_environment(env_path, env)
     tubes = []
     for seed in (1, 2):
-        tube = learn_pft(sim3d.generate(5, seed), env)
+        tube = learn_pft(box_task.generate(5, seed), env)
         tubes.append((tube.id(), tube_to_json(tube)))
     return env_path, tubes
 
@@ -215,7 +214,7 @@ def _soak(seconds: float, folder: Path) -> dict[str, Any]:
                 session.declare_subscriber(keys.command, watch.on_command),
             ]
             daemon = _start(
-                [sys.executable, "-m", "learner.cli", "executor", *_client(port)], logs["executor"]
+                [sys.executable, "-m", "pft", "executor", *_client(port)], logs["executor"]
             )
             if bus.wait_alive(session, ROBOT, ["executor"], timeout=60.0):
                 raise RuntimeError("the executor daemon did not come up")
@@ -228,7 +227,7 @@ def _soak(seconds: float, folder: Path) -> dict[str, Any]:
                 start = time.monotonic()
                 sim = _start(
                     [
-                        sys.executable, "-m", "learner.cli", "sim",
+                        sys.executable, "-m", "pft", "sim",
                         "--environment", str(env_path), *_client(port),
                     ],
                     logs["sim"],

@@ -1,10 +1,11 @@
 """Table I of the paper on the simulated 2D motions: PFT against the GMM baseline, 5 seeds.
 
 Every seed scripts 50 demonstrations of each of ``to_bin``, ``left_one`` and ``to_x``
-(:mod:`learner.sim2d`), trains on a random 30 of each and classifies the other 20 with the PFT
-recogniser and the GMM baseline (:func:`learner.experiments.run_table1`). The paper reports
-93 % (PFT) and 55 % (GMM) on one such split of its own human demonstrations. The wall time of
-each seed is the time ``pft experiment table1`` takes with two worker processes.
+(:mod:`learner.demonstrators.sim2d`), trains on a random 30 of each and classifies the other 20
+with the PFT recogniser and the GMM baseline
+(:func:`learner.experiments.classification.run_table1`). The paper reports 93 % (PFT) and 55 %
+(GMM) on one such split of its own human demonstrations. The wall time of each seed is the time
+``pft experiment table1`` takes with two worker processes.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.common import print_table, write_json
-from learner.experiments import format_classification, run_table1
+from learner.experiments.classification import format_classification, run_table1
 
 SEEDS = (0, 1, 2, 3, 4)
 WORKERS = 2

@@ -4,7 +4,7 @@ Four measurements, each on this machine's loopback (Zenoh sessions in separate p
 router session in this one):
 
 1. **Codecs.** Encode and decode of a 36-joint ATHLETE state (nq 43, nv 42) and command as the
-   binary layouts of :mod:`executor.codec`, side by side with the same content as JSON (what
+   binary layouts of :mod:`pft.codec`, side by side with the same content as JSON (what
    the binary layout replaced): time per call and bytes.
 2. **State-to-command round trip through the executor daemon.** This process closes the loop
    with an in-process plant: it puts a state, waits for the command answering it (same stamp),
@@ -16,10 +16,11 @@ router session in this one):
    switches to it at run time (parsed and checked on its tube worker, then handed to the
    controller as :class:`executor.controller.TubeData`), and the time from that put to the
    first status naming the new tube is reported.
-3. **Tube delivery.** A 200-step 3D tube (``learner.pft.make_pft(..., length=200)``) put from
-   this process; another process receives it, validates it (:func:`learner.tube.tube_from_json`,
-   schema and content) and puts a 16-byte acknowledgement. Reported: put to acknowledgement,
-   and the same echo with a 16-byte payload instead of the tube (the bus alone).
+3. **Tube delivery.** A 200-step 3D tube (``learner.construction.make_pft(..., length=200)``) put
+   from this process; another process receives it, validates it
+   (:func:`learner.tube.tube_from_json`, schema and content) and puts a 16-byte acknowledgement.
+   Reported: put to acknowledgement, and the same echo with a 16-byte payload instead of the tube
+   (the bus alone).
 4. **Control rate held.** The real system for one minute: the simulated ATHLETE in real time at
    50 Hz and the executor daemon following the tube; this process counts the commands in every
    1-s window and the gaps between consecutive commands.
@@ -44,11 +45,10 @@ import numpy as np
 import zenoh
 
 from benchmarks.common import print_table, summary_ms, time_calls, write_json
-from executor import codec
 from executor.controller import TubeData
 from executor.state import Command, RobotState, Status
-from learner import bus
 from learner.tube import Tube
+from pft import bus, codec
 
 ROUND_TRIPS = 600
 TUBE_DELIVERIES = 100
@@ -173,20 +173,20 @@ def _stop(procs: Sequence[subprocess.Popen[bytes]]) -> None:
 
 def _scene(n_steps: int | None = None, seed: int = 1) -> tuple[Any, Any, bytes]:
     """(environment, tube, tube bytes) of the box-to-platform task, demonstrations ``seed``."""
-    from learner import sim3d
-    from learner.pft import learn_pft
+    from learner.construction import learn_pft
     from learner.tube import tube_to_json
+    from pft.sim import box_task
 
-    demos = sim3d.generate(5, seed)
-    env = sim3d.random_environment(np.random.default_rng(5))
+    demos = box_task.generate(5, seed)
+    env = box_task.random_environment(np.random.default_rng(5))
     tube = learn_pft(demos, env, length=n_steps)
     return env, tube, tube_to_json(tube)
 
 
 _DAEMON = """
 import sys
-from executor.daemon import DaemonSettings, run_daemon
-from learner import bus
+from pft.services.executor import DaemonSettings, run_daemon
+from pft import bus
 factory = None
 if sys.argv[2] == "hold":
     from benchmarks.bench_zenoh import hold_factory as factory
@@ -241,11 +241,11 @@ def _round_trip(
         n: round trips measured.
     """
     import robot_models
-    from executor.plant import Plant
-    from learner import sim3d
+    from pft.sim import box_task
+    from pft.sim.plant import Plant
 
     robot = robot_models.load("athlete")
-    scene = sim3d.scene_for("athlete")
+    scene = box_task.scene_for("athlete")
     plant = Plant(
         robot,
         robot.configurations[scene.configuration],
@@ -327,7 +327,7 @@ def _round_trip(
 
 _ECHO = """
 import sys, threading, collections
-from learner import bus
+from pft import bus
 from learner.tube import tube_from_json
 inbox = collections.deque()
 wake = threading.Event()
@@ -380,7 +380,7 @@ def _tube_delivery(tube_bytes: bytes, n: int) -> dict[str, Any]:
 
 
 def _control_rate(env: Any, tube_bytes: bytes, seconds: float) -> dict[str, Any]:
-    from learner.environment_file import write_environment
+    from learner.io.environment_file import write_environment
 
     port = bus.free_tcp_port()
     keys = bus.Keys("athlete")
@@ -412,7 +412,7 @@ def _control_rate(env: Any, tube_bytes: bytes, seconds: float) -> dict[str, Any]
                 "--log-level",
                 "WARNING",
             ]
-            code = "import sys; from learner.cli import main; sys.exit(main(sys.argv[1:]))"
+            code = "import sys; from pft.cli import main; sys.exit(main(sys.argv[1:]))"
             sim = _child(code, "sim", "--environment", str(env_path), *connect)
             daemon = _child(code, "executor", *connect)
             try:

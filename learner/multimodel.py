@@ -51,13 +51,13 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.cluster.hierarchy import fcluster, linkage
 from scipy.spatial.distance import squareform
 
+from learner.construction import DEFAULT_FLOOR_RATIO, PftBuild, build_pft
 from learner.demonstration import Demonstration, Environment
 from learner.dtw import dtw
 from learner.errors import LearnerError, TubeConstructionError
 from learner.keytimes import key_time_table
 from learner.motion_vars import MotionVariable, scene_scale
 from learner.normalize import normalize_demo
-from learner.pft import DEFAULT_FLOOR_RATIO, PftBuild, build_pft
 from learner.similar import (
     extract_relevant_states,
     initial_condition_distances,

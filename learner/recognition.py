@@ -41,6 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from learner.construction import DEFAULT_FLOOR_RATIO
 from learner.demonstration import Demonstration, Environment
 from learner.dtw import dtw
 from learner.errors import LearnerError
@@ -54,7 +55,6 @@ from learner.motion_vars import (
     scene_scale,
 )
 from learner.multimodel import DEFAULT_GAP_RATIO, make_multi_pft, split_patterns
-from learner.pft import DEFAULT_FLOOR_RATIO
 from learner.similar import extract_relevant_states
 from learner.tube import Tube
 

@@ -5,7 +5,7 @@ the Gaussian ``N(mean[k], covariance[k])`` of the effector position, whether the
 holds an object, the key steps (first, last and every change of contact), the motion variables
 it was made from and the environment it was made for.
 
-The JSON format is described by ``learner/schemas/tube.schema.json`` (JSON Schema draft
+The JSON format is described by ``learner/io/schemas/tube.schema.json`` (JSON Schema draft
 2020-12). :func:`tube_from_json` parses, validates against the schema and then checks what the
 schema cannot express (shapes across fields, finiteness, symmetric positive definite
 covariances, key steps), naming the JSON path or step index of the first defect. The same
@@ -34,11 +34,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from learner.atomic import atomic_write
 from learner.demonstration import Environment, FloatArray
-from learner.environment_file import environment_from_obj, environment_to_obj
 from learner.errors import EnvironmentFileError, LearnerError, TubeError
-from learner.safe_json import clip_repr, finite_float, float_array, load_json
+from learner.io.atomic import atomic_write
+from learner.io.environment_file import environment_from_obj, environment_to_obj
+from learner.io.safe_json import clip_repr, finite_float, float_array, load_json
 
 SCHEMA = "pft.tube/1"
 """The value of the ``schema`` member of every tube this module writes and reads."""
@@ -550,11 +550,11 @@ def tube_to_json(tube: Tube) -> bytes:
 
 @functools.cache
 def tube_schema() -> dict[str, Any]:
-    """The JSON Schema of ``pft.tube/1`` (``learner/schemas/tube.schema.json``), parsed once.
+    """The JSON Schema of ``pft.tube/1`` (``learner/io/schemas/tube.schema.json``), parsed once.
 
     The returned dict is shared: do not modify it.
     """
-    text = resources.files("learner").joinpath("schemas", "tube.schema.json").read_text("utf-8")
+    text = resources.files("learner.io").joinpath("schemas", "tube.schema.json").read_text("utf-8")
     schema: dict[str, Any] = json.loads(text)
     return schema
 
@@ -743,7 +743,7 @@ def tube_from_json(
 
 
 def write_tube(path: str | Path, tube: Tube) -> None:
-    """Write a tube file atomically (:func:`learner.atomic.atomic_write`; parents created)."""
+    """Write a tube file atomically (:func:`learner.io.atomic.atomic_write`; parents created)."""
     atomic_write(path, tube_to_json(tube))
 
 

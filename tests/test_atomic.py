@@ -6,7 +6,7 @@ import textwrap
 
 import pytest
 
-from learner.atomic import atomic_write
+from learner.io.atomic import atomic_write
 
 
 def leftovers(folder):
@@ -68,7 +68,7 @@ def test_failure_mid_write_leaves_old_file_intact(tmp_path):
     child = textwrap.dedent(
         f"""
         import resource, sys
-        from learner.atomic import atomic_write
+        from learner.io.atomic import atomic_write
         resource.setrlimit(resource.RLIMIT_FSIZE, (4096, 4096))
         try:
             atomic_write({str(target)!r}, b"n" * 1_000_000)

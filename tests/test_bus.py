@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from learner import bus
-from learner.errors import LearnerError
+from pft import bus
+from pft.errors import PftError
 
 
 def test_keys_of_a_robot():
@@ -39,7 +39,7 @@ def test_bad_role_lists_the_choices():
         bus.Keys("athlete").alive("pilot")
     assert info.value.choices == list(bus.ROLES)
     assert "executor" in str(info.value)
-    assert isinstance(info.value, LearnerError)
+    assert isinstance(info.value, PftError)
 
 
 def test_payload_caps():
@@ -198,7 +198,7 @@ def test_listen_endpoint_in_use_is_reported():
 def test_router_stops_on_sigterm():
     port = bus.free_tcp_port()
     code = (
-        "import sys; from learner import bus; "
+        "import sys; from pft import bus; "
         f"sys.exit(bus.run_router(bus.loopback({port}, mode='router', listen=True)))"
     )
     proc = subprocess.Popen([sys.executable, "-c", code], env=dict(os.environ))
@@ -258,7 +258,7 @@ def test_bus_defaults_unless_the_file_sets_its_own(tmp_path, text, shared_memory
 _RECEIVER = """
 import json, sys, threading
 from pathlib import Path
-from learner import bus
+from pft import bus
 got = threading.Event()
 seen = []
 def on(sample):

@@ -1,7 +1,7 @@
 import subprocess
 import sys
 
-from learner.cli import main
+from pft.cli import main
 
 
 def test_help_lists_available_commands(capsys):
@@ -11,8 +11,6 @@ def test_help_lists_available_commands(capsys):
 
 
 def test_console_script_runs():
-    proc = subprocess.run(
-        [sys.executable, "-m", "learner.cli", "--help"], capture_output=True, text=True
-    )
+    proc = subprocess.run([sys.executable, "-m", "pft", "--help"], capture_output=True, text=True)
     assert proc.returncode == 0
     assert "COMMAND" in proc.stdout

@@ -3,12 +3,12 @@ import json
 import numpy as np
 import pytest
 
-from learner import sim2d
-from learner.cli import main
-from learner.demo_files import write_demonstration
 from learner.demonstration import Demonstration
-from learner.environment_file import write_environment
+from learner.demonstrators import sim2d
+from learner.io.demo_files import write_demonstration
+from learner.io.environment_file import write_environment
 from learner.tube import read_tube
+from pft.cli import main
 
 
 @pytest.fixture(scope="module")

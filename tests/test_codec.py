@@ -7,9 +7,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from executor import codec
-from executor.errors import ExecutorError
 from executor.state import Command, RobotState, Status
+from pft import codec
+from pft.errors import PftError
 
 
 def athlete_like_state(stamp=1.25):
@@ -98,7 +98,7 @@ def test_bad_state_payloads(mutate, field, message):
     ) as info:
         codec.decode_state(bytes(mutate(bytes(data))))
     assert info.value.field == field and info.value.payload == "state"
-    assert isinstance(info.value, ExecutorError)
+    assert isinstance(info.value, PftError)
 
 
 def test_state_sizes_against_the_robot():

@@ -1,15 +1,15 @@
 import numpy as np
 import pytest
 
-from learner.demo_files import (
+from learner.demonstration import Demonstration
+from learner.errors import DemonstrationError
+from learner.io.demo_files import (
     demonstration_columns,
     read_demo_set,
     read_demo_sets,
     read_demonstration,
     write_demonstration,
 )
-from learner.demonstration import Demonstration
-from learner.errors import DemonstrationError
 
 HEADER = "t,effector.x,effector.y,contact\n"
 

@@ -3,7 +3,8 @@ import json
 import numpy as np
 import pytest
 
-from executor.disturbance import (
+from pft.errors import PftError
+from pft.sim.disturbance import (
     SCHEMA,
     ChassisPush,
     DisturbanceError,
@@ -15,7 +16,6 @@ from executor.disturbance import (
     kind,
     to_dict,
 )
-from executor.errors import ExecutorError
 
 PUSHES = [
     JointImpulse(joints=("limb1_hp", "limb1_kp"), delta_v=(0.2, -0.1)),
@@ -51,8 +51,8 @@ def test_numpy_inputs_are_normalised_to_float_tuples():
     assert push == ToolForce(force=(1.0, 2.0, 3.0), duration=0.5)
 
 
-def test_errors_share_the_executor_root():
-    with pytest.raises(ExecutorError):
+def test_errors_share_the_system_root():
+    with pytest.raises(PftError):
         decode(b"{")
 
 

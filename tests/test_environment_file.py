@@ -6,7 +6,8 @@ import pytest
 from jsonschema import Draft202012Validator
 
 from learner.demonstration import Environment
-from learner.environment_file import (
+from learner.errors import EnvironmentFileError
+from learner.io.environment_file import (
     environment_from_json,
     environment_from_obj,
     environment_to_json,
@@ -14,7 +15,6 @@ from learner.environment_file import (
     read_environment,
     write_environment,
 )
-from learner.errors import EnvironmentFileError
 
 
 def test_design_example():
@@ -191,7 +191,7 @@ def test_to_obj_rejects_what_would_not_read_back():
 
 
 def load_schema(name):
-    return json.loads(resources.files("learner").joinpath("schemas", name).read_text("utf-8"))
+    return json.loads(resources.files("learner.io").joinpath("schemas", name).read_text("utf-8"))
 
 
 def test_schema_file_agrees_with_reader():

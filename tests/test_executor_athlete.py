@@ -8,8 +8,8 @@ from test_executor_panda import assert_within_limits, make_tube, run
 
 import robot_models
 from executor import Executor, ExecutorConfig, RobotState, StateError
-from executor.disturbance import ChassisPush, JointImpulse, ToolForce
-from executor.plant import Plant, PlantConfig
+from pft.sim.disturbance import ChassisPush, JointImpulse, ToolForce
+from pft.sim.plant import Plant, PlantConfig
 
 CFG = ExecutorConfig(deadline_ms=1e3)  # tests never time anything (see test_executor_panda)
 

@@ -20,10 +20,10 @@ from executor import (
     TubeDimensionError,
     TubeInputError,
 )
-from executor.disturbance import JointImpulse
-from executor.plant import Plant, PlantConfig
 from learner.demonstration import Environment
 from learner.tube import Tube
+from pft.sim.disturbance import JointImpulse
+from pft.sim.plant import Plant, PlantConfig
 
 CREATED = "2025-01-01T00:00:00.000Z"
 

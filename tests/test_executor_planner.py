@@ -10,7 +10,7 @@ import robot_models
 from executor import Executor, ExecutorConfig, PlanningError
 from executor.config import ApproachPlanner as ApproachPlannerMode
 from executor.planner import ApproachPlanner
-from executor.plant import Plant, PlantConfig
+from pft.sim.plant import Plant, PlantConfig
 
 
 @pytest.fixture(scope="module")

@@ -5,9 +5,10 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from learner import experiments, sim2d
-from learner.cli import main
-from learner.experiments import Confusion
+from learner import experiments
+from learner.demonstrators import sim2d
+from learner.experiments.classification import Confusion
+from pft.cli import main
 
 LASA_DIR = Path(__file__).resolve().parents[1].parent / "shared" / "datasets" / "lasa"
 

@@ -3,8 +3,9 @@ import pytest
 from PIL import Image
 from scipy.stats import chi2
 
-from learner import figures, sim2d
-from learner.figures import TubeCase
+from learner.demonstrators import sim2d
+from learner.experiments import figures
+from learner.experiments.figures import TubeCase
 
 
 def _tube_case(title="case"):

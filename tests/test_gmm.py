@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from learner import gmm
 from learner.errors import LearnerError
+from learner.experiments import gmm
 
 
 @pytest.fixture(scope="module")
@@ -109,7 +109,7 @@ def test_gmr_of_one_gaussian_is_the_linear_regression():
 
 @pytest.fixture(scope="module")
 def small_recognizer():
-    from learner import sim2d
+    from learner.demonstrators import sim2d
 
     train = {m: sim2d.generate(m, 8, seed=21) for m in ("to_bin", "to_x")}
     tests = [d for m in ("to_bin", "to_x") for d in sim2d.generate(m, 11, seed=21)[8:]]

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 import scipy.io
 
-from learner.cli import main
-from learner.demo_files import read_demo_sets, read_demonstration
 from learner.errors import DatasetError
-from learner.lasa import import_lasa, read_lasa
+from learner.io.demo_files import read_demo_sets, read_demonstration
+from learner.io.lasa import import_lasa, read_lasa
+from pft.cli import main
 
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 

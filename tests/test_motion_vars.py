@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from learner import sim2d
 from learner.demonstration import EFFECTOR, Demonstration
+from learner.demonstrators import sim2d
 from learner.errors import KeyTimeMismatch, MotionVariableError
 from learner.motion_vars import (
     MotionVariable,

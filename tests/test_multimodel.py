@@ -3,12 +3,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from learner.construction import DEFAULT_FLOOR_RATIO, build_pft
 from learner.demonstration import EFFECTOR, Demonstration, Environment
 from learner.errors import TubeConstructionError
-from learner.lasa import read_lasa
+from learner.io.lasa import read_lasa
 from learner.motion_vars import identify_motion_variables, scene_scale
 from learner.multimodel import make_multi_pft, nearest_group, pattern_distances, split_patterns
-from learner.pft import DEFAULT_FLOOR_RATIO, build_pft
 from learner.recognition import Recognizer
 
 LASA = Path(__file__).resolve().parents[1].parent / "shared/datasets/lasa"

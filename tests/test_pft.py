@@ -1,11 +1,11 @@
 import numpy as np
 import pytest
 
-from learner import sim2d
+from learner.construction import DEFAULT_FLOOR_RATIO, build_pft, learn_pft, make_pft
 from learner.demonstration import EFFECTOR, Demonstration, Environment
+from learner.demonstrators import sim2d
 from learner.errors import KeyTimeMismatch, TubeConstructionError
 from learner.motion_vars import identify_motion_variables, scene_scale
-from learner.pft import DEFAULT_FLOOR_RATIO, build_pft, learn_pft, make_pft
 from learner.similar import (
     extract_relevant_states,
     initial_condition_distances,
@@ -192,10 +192,10 @@ def test_variables_as_json_objects(to_bin):
 
 
 def test_quaternions_are_carried_into_a_3d_tube():
-    from learner import sim3d
     from learner.normalize import quat_exp
+    from pft.sim import box_task
 
-    base = sim3d.generate(5, 1)
+    base = box_task.generate(5, 1)
     demos = []
     for d in base:
         angle = np.linspace(0.0, 0.8, d.n_samples)
@@ -212,7 +212,7 @@ def test_quaternions_are_carried_into_a_3d_tube():
 
 
 def test_contact_schedule_majority_and_flicker_fallback():
-    from learner.pft import _contact_schedule
+    from learner.construction import _contact_schedule
 
     # three demonstrations, 6 steps; contact 0 0 1 1 0 0 by majority -> keys 0, 2, 4, 5
     frac = np.array([[0, 0, 1, 1, 0, 0], [0, 1, 1, 1, 0, 0], [0, 0, 1, 0, 0, 0]], float)

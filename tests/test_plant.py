@@ -4,10 +4,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from executor.disturbance import ChassisPush, JointImpulse, ToolForce
-from executor.errors import ExecutorError
-from executor.plant import Plant, PlantConfig, PlantError, UnknownJoint, UnsupportedDisturbance
 from executor.state import Command
+from pft.errors import PftError
+from pft.sim.disturbance import ChassisPush, JointImpulse, ToolForce
+from pft.sim.plant import Plant, PlantConfig, PlantError, UnknownJoint, UnsupportedDisturbance
 from robot_models.kinematics import Kinematics
 from robot_models.robot import load
 
@@ -259,7 +259,7 @@ def test_bad_inputs_are_rejected_with_clear_messages(athlete, arm):
         PlantConfig(tau=0.0)
     with pytest.raises(PlantError, match=r"drift_gain must be in \[0, 1\]"):
         PlantConfig(drift_gain=2.0)
-    assert issubclass(PlantError, ExecutorError)
+    assert issubclass(PlantError, PftError)
 
 
 def test_state_outside_the_limits_is_reported(arm):

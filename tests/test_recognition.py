@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from learner import sim2d
 from learner.demonstration import EFFECTOR, Demonstration, Environment
+from learner.demonstrators import sim2d
 from learner.errors import LearnerError
 from learner.recognition import Recognizer, tube_log_likelihood
 from learner.tube import Tube, utc_now_iso

@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from executor import recovery as harness
-from executor.disturbance import ChassisPush, JointImpulse, ToolForce
-from executor.plant import Plant
-from learner.cli import main
+from pft import recovery as harness
+from pft.cli import main
+from pft.sim.disturbance import ChassisPush, JointImpulse, ToolForce
+from pft.sim.plant import Plant
 
 
 def result(index, size, **kw):

@@ -8,7 +8,7 @@ import pinocchio as pin
 import pytest
 
 import robot_models
-from learner.cli import main as pft
+from pft.cli import main as pft
 from robot_models import (
     ConfigurationError,
     Kinematics,

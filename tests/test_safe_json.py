@@ -1,4 +1,4 @@
-"""learner.safe_json: the shared defensive JSON parser and its value checks, by hand."""
+"""learner.io.safe_json: the shared defensive JSON parser and its value checks, by hand."""
 
 import json
 import math
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from learner.errors import LearnerError, TubeError
-from learner.safe_json import (
+from learner.io.safe_json import (
     MESSAGE_VALUE_CHARS,
     clip_repr,
     finite_float,

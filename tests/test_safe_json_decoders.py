@@ -1,6 +1,6 @@
-"""The decoders built on learner.safe_json: each fuzzing finding, fixed, checked by hand.
+"""The decoders built on learner.io.safe_json: each fuzzing finding, fixed, checked by hand.
 
-Tube, environment, status and disturbance parse with :func:`learner.safe_json.load_json`; the
+Tube, environment, status and disturbance parse with :func:`learner.io.safe_json.load_json`; the
 CSV and LASA readers share its size cap and message clipping. Every case here is one a
 reader can verify with pen and paper (the numbers are in the comments).
 """
@@ -14,13 +14,11 @@ import numpy as np
 import pytest
 import scipy.io
 
-from executor import codec
-from executor import disturbance as dist
 from executor.state import Status
-from learner.demo_files import normalize_quaternions, read_demonstration
-from learner.environment_file import environment_from_json
 from learner.errors import DatasetError, DemonstrationError, EnvironmentFileError, TubeError
-from learner.lasa import read_lasa
+from learner.io.demo_files import normalize_quaternions, read_demonstration
+from learner.io.environment_file import environment_from_json
+from learner.io.lasa import read_lasa
 from learner.tube import (
     MIN_EIGENVALUE_RATIO,
     Tube,
@@ -28,6 +26,8 @@ from learner.tube import (
     tube_from_json,
     tube_to_obj,
 )
+from pft import codec
+from pft.sim import disturbance as dist
 
 BIG = "1" + "0" * 400  # 10^400, a valid JSON integer that no float64 holds
 DIGITS = "7" * 5000  # more digits than Python converts to int by default
@@ -411,7 +411,7 @@ def test_orientation_mean_with_an_overflowing_norm_is_not_unit():
 
 
 def test_environment_file_keeps_its_load_json():
-    from learner.environment_file import load_json
+    from learner.io.environment_file import load_json
 
     assert math.isnan(load_json(b"[NaN]", "scene.json", max_bytes=10)[0])
     with pytest.raises(EnvironmentFileError, match=r"scene\.json: duplicate key 'a'"):

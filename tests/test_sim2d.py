@@ -1,10 +1,10 @@
 import numpy as np
 import pytest
 
-from learner import sim2d
-from learner.demo_files import read_demo_set
 from learner.demonstration import EFFECTOR
+from learner.demonstrators import sim2d
 from learner.errors import LearnerError
+from learner.io.demo_files import read_demo_set
 
 
 @pytest.fixture(scope="module")

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from learner.strokes import Recorder, carried_path, min_jerk, time_warp, tremor
+from learner.demonstrators.strokes import Recorder, carried_path, min_jerk, time_warp, tremor
 
 
 def test_min_jerk_and_time_warp_keep_the_ends():
@@ -57,8 +57,8 @@ def test_carried_object_keeps_its_grip_offset_and_stays_where_released():
 
 def test_scene_points_are_checked_and_named():
     from learner.demonstration import Environment
+    from learner.demonstrators.strokes import scene_points
     from learner.errors import LearnerError
-    from learner.strokes import scene_points
 
     env = Environment({"box": np.array([1.0, 2.0]), "bin": np.array([3.0, 4.0, 5.0])})
     (box,) = scene_points(env, ("box",), 2, LearnerError)

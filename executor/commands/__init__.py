@@ -1,1 +1,0 @@
-"""Subcommands of ``pft`` that belong to the executor (see :mod:`learner.cli`)."""

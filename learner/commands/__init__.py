@@ -1,1 +1,0 @@
-"""Subcommands of ``pft`` that belong to the learner (see :mod:`learner.cli`)."""

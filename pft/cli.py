@@ -1,0 +1,98 @@
+"""The ``pft`` command line: one entry point, one module per subcommand.
+
+Every subcommand lives in its own module exposing ``add_arguments(parser)`` and
+``run(args) -> int``; modules are imported only when their subcommand runs, so ``pft --help``
+stays fast and a subcommand's heavy imports (Pinocchio, CasADi, Zenoh) cost nothing elsewhere.
+Errors of the project's own packages are printed as one line and give exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import sys
+from collections.abc import Sequence
+from typing import Protocol, cast
+
+# subcommand -> (module, one-line help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "import-lasa": ("pft.commands.import_lasa", "convert LASA .mat files to demo CSVs"),
+    "vars": ("pft.commands.vars", "identify the motion variables of a demonstration set"),
+    "learn": ("pft.commands.learn", "make the tube of a motion for a new environment"),
+    "recognize": ("pft.commands.recognize", "recognise demonstrations by tube likelihood"),
+    "experiment": ("pft.commands.experiment", "run the paper's experiments and LASA"),
+    "show-robot": ("pft.commands.show_robot", "draw a robot model to a PNG"),
+    "recovery": ("pft.commands.recovery", "run the disturbance-recovery harness"),
+    "router": ("pft.commands.router", "run a Zenoh router (a session in router mode)"),
+    "learner": ("pft.commands.learner", "run the learner service on Zenoh"),
+    "executor": ("pft.commands.executor", "run the executor daemon on Zenoh"),
+    "sim": ("pft.commands.sim", "run the simulated robot on Zenoh"),
+    "demo": ("pft.commands.demo", "run the whole system on the box-to-platform task"),
+}
+
+
+class _Command(Protocol):
+    def add_arguments(self, parser: argparse.ArgumentParser) -> None: ...
+
+    def run(self, args: argparse.Namespace) -> int: ...
+
+
+def _project_errors() -> tuple[type[BaseException], ...]:
+    errors: list[type[BaseException]] = []
+    for module, name in (
+        ("learner.errors", "LearnerError"),
+        ("robot_models.errors", "RobotModelError"),
+        ("executor.errors", "ExecutorError"),
+        ("pft.errors", "PftError"),
+    ):
+        try:
+            errors.append(getattr(importlib.import_module(module), name))
+        except (ImportError, AttributeError):
+            continue
+    return tuple(errors)
+
+
+def _available() -> dict[str, tuple[str, str]]:
+    """Subcommands whose module exists in this installation."""
+    found = {}
+    for name, (module, text) in COMMANDS.items():
+        if importlib.util.find_spec(module.rsplit(".", 1)[0]) is None:
+            continue
+        try:
+            if importlib.util.find_spec(module) is not None:
+                found[name] = (module, text)
+        except ModuleNotFoundError:
+            continue
+    return found
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``pft``; returns the process exit status (0 success, 2 user error)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    available = _available()
+    parser = argparse.ArgumentParser(
+        prog="pft", description="Probabilistic flow tubes: learn, adapt, execute."
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    chosen = argv[0] if argv and argv[0] in available else None
+    for name, (module, text) in available.items():
+        p = sub.add_parser(name, help=text, description=text)
+        if name == chosen:
+            cast(_Command, importlib.import_module(module)).add_arguments(p)
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 2
+    command = cast(_Command, importlib.import_module(available[args.command][0]))
+    try:
+        return int(command.run(args))
+    except _project_errors() as exc:
+        print(f"pft {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,56 @@
+"""``pft demo``: the whole system on the box-to-platform task (see :mod:`pft.demo`)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from pft import bus
+from pft.demo import DemoSettings, run_demo, summary_lines
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the demo's flags."""
+    parser.add_argument("--out", type=Path, default=Path("demo_out"), help="output folder")
+    parser.add_argument("--seed", type=int, default=DemoSettings.seed, help="scene seed")
+    parser.add_argument(
+        "--time-scale",
+        type=float,
+        default=DemoSettings.time_scale,
+        help="run the simulation at most this many times faster than real time",
+    )
+    parser.add_argument(
+        "--push-at",
+        type=float,
+        default=DemoSettings.push_at,
+        help="tube progress in [0, 1] at which the push starts",
+    )
+    parser.add_argument(
+        "--timeout", type=float, default=DemoSettings.timeout, help="wall-clock limit [s]"
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--external",
+        action="store_true",
+        help="start nothing: watch and push the system on the bus given by the Zenoh flags",
+    )
+    bus.add_bus_arguments(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the demo; exit status 0 only when the task succeeded."""
+    settings = DemoSettings(
+        out=args.out,
+        robot=args.robot,
+        seed=args.seed,
+        time_scale=args.time_scale,
+        push_at=args.push_at,
+        timeout=args.timeout,
+        progress=not args.no_progress,
+        external=args.external,
+    )
+    report = run_demo(settings, bus.options_from_args(args) if args.external else None)
+    for line in summary_lines(report):
+        print(line)
+    print(f"report and figures: {settings.out}/")
+    return 0 if report["success"] else 1

@@ -1,0 +1,34 @@
+"""``pft executor``: the executor daemon on Zenoh (see :mod:`pft.services.executor`)."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+
+from pft import bus
+from pft.services.executor import DaemonSettings, run_daemon
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the daemon's flags and the shared Zenoh flags."""
+    parser.add_argument(
+        "--dt", type=float, default=0.02, help="control period [s] (default 0.02, 50 Hz)"
+    )
+    parser.add_argument(
+        "--max-state-age",
+        type=float,
+        default=0.1,
+        metavar="SECONDS",
+        help="a state older than this is stale: decelerate and report (default 0.1)",
+    )
+    parser.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
+    bus.add_bus_arguments(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the executor daemon until SIGTERM/SIGINT; returns the exit status."""
+    logging.basicConfig(
+        level=str(args.log_level).upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s"
+    )
+    settings = DaemonSettings(robot=args.robot, dt=args.dt, max_state_age=args.max_state_age)
+    return run_daemon(bus.options_from_args(args), settings)

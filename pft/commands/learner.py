@@ -1,0 +1,44 @@
+"""``pft learner``: the learner service on Zenoh (see :mod:`pft.services.learner`)."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from pathlib import Path
+
+from pft import bus
+from pft.services.learner import LearnerSettings, run_learner
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the service's flags and the shared Zenoh flags."""
+    parser.add_argument(
+        "--demos", type=Path, required=True, help="demonstration sets DEMOS/<label>/*.csv"
+    )
+    parser.add_argument("--label", help="motion label to publish (default: the only set)")
+    parser.add_argument(
+        "--environment",
+        type=Path,
+        metavar="FILE.json",
+        help="initial environment (default: wait for one on pft/<robot>/environment)",
+    )
+    parser.add_argument(
+        "--no-progress", action="store_true", help="no progress bars (for services and logs)"
+    )
+    parser.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
+    bus.add_bus_arguments(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the learner service until SIGTERM/SIGINT; returns the exit status."""
+    logging.basicConfig(
+        level=str(args.log_level).upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s"
+    )
+    settings = LearnerSettings(
+        demos=args.demos,
+        robot=args.robot,
+        label=args.label,
+        environment=args.environment,
+        progress=not args.no_progress,
+    )
+    return run_learner(bus.options_from_args(args), settings)

@@ -1,0 +1,1 @@
+"""The three services of the running system: learner, executor daemon and simulated robot."""

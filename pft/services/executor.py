@@ -1,0 +1,658 @@
+"""The executor daemon (``pft executor``): the MPC executor as a service on the bus.
+
+Inputs (subscribers; the callbacks only store the newest bytes and their arrival time, so
+nothing blocks inside Zenoh):
+
+- ``pft/<robot>/tube``: a new tube replaces the current one without a jump: the executor
+  continues from the point of the new tube nearest to the tool
+  (:meth:`executor.controller.Executor.set_tube`). A tube that fails validation (the JSON
+  schema and content checks of :func:`learner.tube.tube_from_json`, or the executor's own
+  checks: dimension, shapes) is *rejected*: the reason goes on the status (``last_error`` and
+  ``extra.tube_rejected``) and the current tube goes on. At start the daemon also queries the
+  key once, so it gets the tube even when it starts after the learner published it.
+- ``pft/<robot>/state``: the robot's measured state (binary ``pft.state/1``). Only the newest
+  is kept.
+
+The loop: every new state is stepped through the executor at once (one MPC solve) and the
+command and the status are put on ``pft/<robot>/command`` and ``pft/<robot>/status``. So the
+daemon runs at the robot's state rate (one command per state), which the robot sets to the
+executor's ``dt``.
+
+**Stale state.** When the newest state is older than ``max_state_age`` (default 100 ms, in
+wall-clock time since it arrived, so the robot's and the daemon's clocks need not agree) the
+daemon stops trusting it: every ``dt`` it sends a braking command (each joint's velocity
+target brought towards zero at its acceleration limit, positions integrated from the last
+command and held inside the position limits) and reports ``mode = "decelerating"`` with the
+state's age in ``last_error``. Once the velocities are zero it holds the last position. When
+states come back, it resumes from the measured state.
+
+**Shutdown.** SIGTERM or SIGINT sets a flag the loop checks at least every 20 ms: the loop
+returns, the subscriptions, liveliness token and session are closed, and the process exits
+(well within 2 s).
+
+**Rejections.** Every rejected payload is counted and its reason put on the status (below);
+the log gets the first rejection on a key in full, then at most one summary line per key per
+second (:class:`pft.bus.RejectionLog`), so garbage at 1,000 payloads a second cannot
+flood it.
+
+The status carries ``extra``: ``state_age_ms`` (the state's arrival to the start of its
+step), ``daemon_ms`` (the state's arrival to its command being encoded, ready to put),
+``rate_hz`` (commands per second over the last second), counts of ``states``,
+``states_rejected``, ``tubes``, ``tubes_rejected``, and ``tube_rejected`` (the last
+rejection's reason) when there was one.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import gc
+import logging
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Final, Protocol
+
+import numpy as np
+import zenoh
+
+from executor.errors import ExecutorError
+from executor.state import Command, RobotState, Status
+from learner.errors import LearnerError
+from pft import bus, codec
+from pft.errors import PftError
+
+log = logging.getLogger("pft.executor")
+
+POLL_PERIOD: Final = 0.02
+"""Longest the loop sleeps without checking the stop flag and the state's age [s]."""
+
+
+class Controller(Protocol):
+    """What the daemon needs of a controller (:class:`executor.controller.Executor`)."""
+
+    def step(self, state: RobotState) -> tuple[Command, Status]:
+        """One control tick from a measured state."""
+        ...
+
+    def set_tube(self, tube: Any) -> None:
+        """Replace the tube, continuing from its nearest point.
+
+        ``tube`` is the checked data of :func:`executor.controller.check_tube`
+        (:class:`executor.controller.TubeData`, its id the attribute ``id``), made off the
+        control loop by :meth:`DaemonCore.prepare_tube`.
+        """
+        ...
+
+
+ControllerFactory = Callable[[Any, Any], Controller]
+"""``factory(robot, tube) -> Controller``; called with the first :class:`learner.tube.Tube`."""
+
+
+@dataclass(frozen=True)
+class DaemonSettings:
+    """How the daemon runs.
+
+    Attributes:
+        robot: robot name (model and key expressions).
+        dt: control period [s] (the executor's ``dt``; the braking command period).
+        max_state_age: a state older than this is stale [s] (wall clock since arrival), > 0.
+        idle_status_period: period of the status while there is no tube or no state [s].
+        tube_query_timeout: how long the start-up query for a tube waits [s].
+        min_tube_interval: at most one tube payload is validated and switched to per this
+            interval [s]; the newest one waiting is taken, older ones are dropped unread.
+    """
+
+    robot: str = "athlete"
+    dt: float = 0.02
+    max_state_age: float = 0.1
+    idle_status_period: float = 0.2
+    tube_query_timeout: float = 1.0
+    min_tube_interval: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name in (
+            "dt",
+            "max_state_age",
+            "idle_status_period",
+            "tube_query_timeout",
+            "min_tube_interval",
+        ):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise DaemonSettingsError(name, value)
+
+
+_CLEARED_BY_CONTROL: Final = ("controller failed", "state stale")
+"""Problems that a successful control tick ends."""
+
+
+class DaemonSettingsError(PftError):
+    """A daemon setting is out of range.
+
+    Attributes:
+        field: the setting.
+        value: the offending value.
+    """
+
+    def __init__(self, field: str, value: object) -> None:
+        self.field = field
+        self.value = value
+        super().__init__(f"daemon setting {field} = {value!r}: must be a positive number")
+
+
+class Slot:
+    """The newest payload of a subscription and its arrival time; callbacks only store.
+
+    ``put`` is what a Zenoh callback calls (a lock held for an assignment, never blocking on
+    the consumer); ``take`` hands the newest payload to the loop once.
+    """
+
+    def __init__(self, wake: threading.Event | None = None) -> None:
+        self._lock = threading.Lock()
+        self._value: tuple[bytes, float] | None = None
+        self._wake = wake
+        self.received = 0
+
+    def put(self, data: bytes, arrival: float | None = None) -> None:
+        """Store ``data`` (arrival: ``time.monotonic()`` [s], now when None)."""
+        stamp = time.monotonic() if arrival is None else arrival
+        with self._lock:
+            self._value = (data, stamp)
+            self.received += 1
+        if self._wake is not None:
+            self._wake.set()
+
+    def on_sample(self, sample: zenoh.Sample) -> None:
+        """A Zenoh subscriber callback (keeps Zenoh's buffer: no copy of a large payload)."""
+        self.put(sample.payload)  # type: ignore[arg-type]
+
+    def take(self) -> tuple[bytes, float] | None:
+        """The newest (payload, arrival) not yet taken, or None."""
+        with self._lock:
+            value, self._value = self._value, None
+        if value is not None and not isinstance(value[0], bytes):
+            value = (value[0].to_bytes(), value[1])
+        return value
+
+
+class Inbox:
+    """Every payload of a subscription, bounded, with arrival times; callbacks only append.
+
+    The state subscription uses it so that a malformed payload cannot displace a good state
+    that arrived just before it (the loop decodes them all and steps the newest good one).
+    """
+
+    def __init__(self, wake: threading.Event | None = None, maxlen: int = 256) -> None:
+        self._items: collections.deque[tuple[bytes, float]] = collections.deque(maxlen=maxlen)
+        self._wake = wake
+        self.received = 0
+
+    def on_sample(self, sample: zenoh.Sample) -> None:
+        """A Zenoh subscriber callback."""
+        self._items.append((sample.payload.to_bytes(), time.monotonic()))
+        self.received += 1
+        if self._wake is not None:
+            self._wake.set()
+
+    def take_all(self) -> list[tuple[bytes, float]]:
+        """Every (payload, arrival) not yet taken, oldest first."""
+        out = []
+        while self._items:
+            out.append(self._items.popleft())
+        return out
+
+
+def _default_factory(exec_config: Any) -> ControllerFactory:
+    def make(robot: Any, tube: Any) -> Controller:
+        from executor.controller import Executor
+
+        return Executor(robot, tube, exec_config)
+
+    return make
+
+
+class DaemonCore:
+    """The daemon's logic without the bus: tubes in, states in, commands and statuses out.
+
+    Args:
+        robot: the robot model (:func:`robot_models.load`).
+        settings: the daemon settings.
+        factory: makes the controller for the first tube (default: the MPC executor with
+            ``exec_config``).
+        exec_config: the :class:`executor.config.ExecutorConfig` of the default factory.
+    """
+
+    def __init__(
+        self,
+        robot: Any,
+        settings: DaemonSettings,
+        factory: ControllerFactory | None = None,
+        exec_config: Any = None,
+    ) -> None:
+        self.robot = robot
+        self.settings = settings
+        self.factory = factory if factory is not None else _default_factory(exec_config)
+        self.controller: Controller | None = None
+        self.tube: Any = None
+        self.tube_id = ""
+        self.nq, self.nv = int(robot.model.nq), int(robot.model.nv)
+        lim = robot.limits
+        self._q_min = np.asarray(lim.q_min, dtype=float)
+        self._q_max = np.asarray(lim.q_max, dtype=float)
+        self._a_max = np.asarray(lim.a_max, dtype=float)
+        self._v_max = np.asarray(lim.v_max, dtype=float)
+        self.last_command: Command | None = None
+        self.last_status: Status | None = None
+        self.last_state_arrival: float | None = None
+        self.last_state: RobotState | None = None
+        self.problem: str | None = None
+        self.stale = False
+        self.tube_rejected: str | None = None
+        self.state_rejected: str | None = None
+        self.counts = {
+            "states": 0,
+            "states_rejected": 0,
+            "states_out_of_order": 0,
+            "tubes": 0,
+            "tubes_rejected": 0,
+        }
+        self.learner_alive = False
+        self.keys = bus.Keys(settings.robot)
+        self.rejections = bus.RejectionLog(log)
+        """The log lines of rejected payloads, at most one per key per second."""
+        self._command_times: collections.deque[float] = collections.deque(maxlen=512)
+
+    # ------------------------------------------------------------------ inputs
+
+    def prepare_tube(self, payload: bytes, source: str) -> tuple[Any, Any, Exception | None]:
+        """Parse and check a tube payload, in any thread: (tube, checked data, error)."""
+        from executor.controller import check_tube
+        from learner.tube import tube_from_json
+
+        try:
+            bus.check_payload_size("tube", len(payload))
+            tube = tube_from_json(payload, source)
+            return tube, check_tube(tube), None
+        except (LearnerError, ExecutorError, PftError) as exc:
+            return None, None, exc
+
+    def offer_prepared(self, tube: Any, data: Any, error: Exception | None) -> bool:
+        """Make a prepared tube current (:meth:`prepare_tube`); on an error keep the current."""
+        try:
+            if error is not None:
+                raise error
+            if self.controller is None:
+                self.controller = self.factory(self.robot, tube)
+            else:
+                self.controller.set_tube(data)
+        except (LearnerError, ExecutorError, PftError) as exc:
+            self.counts["tubes_rejected"] += 1
+            self.tube_rejected = str(exc)
+            self.problem = f"tube rejected, keeping {self.tube_id or 'no tube'}: {exc}"
+            self.rejections.rejected(self.keys.tube, self.problem, logging.ERROR)
+            return False
+        self.tube = tube
+        self.tube_id = tube.id()
+        self.counts["tubes"] += 1
+        if self.problem is not None and self.problem.startswith("tube rejected"):
+            self.problem = None
+        log.info("tube %s accepted: %d steps, %.1f s", self.tube_id, tube.n_steps, tube.duration)
+        return True
+
+    def offer_tube(self, payload: bytes, source: str = "tube") -> bool:
+        """Validate a tube payload and make it current; on failure keep the current one.
+
+        Returns:
+            True when the tube was accepted.
+        """
+        return self.offer_prepared(*self.prepare_tube(payload, source))
+
+    def offer_state(self, payload: bytes, arrival: float) -> RobotState | None:
+        """Decode a state payload; returns it, or None (counted and reported) when malformed."""
+        try:
+            bus.check_payload_size("state", len(payload))
+            state = codec.decode_state(payload, nq=self.nq, nv=self.nv)
+        except (codec.CodecError, bus.PayloadTooLarge) as exc:
+            self.counts["states_rejected"] += 1
+            self.state_rejected = str(exc)
+            self.problem = f"state rejected: {exc}"
+            self.rejections.rejected(self.keys.state, self.problem)
+            return None
+        last = self.last_state
+        fresh = (
+            self.last_state_arrival is not None
+            and arrival - self.last_state_arrival <= self.settings.max_state_age
+        )
+        if last is not None and fresh and state.stamp <= last.stamp:
+            # from the past: a replay, a reordering; after a stale spell any stamp re-anchors
+            self.counts["states_out_of_order"] += 1
+            return None
+        self.counts["states"] += 1
+        self.last_state, self.last_state_arrival = state, arrival
+        return state
+
+    # ------------------------------------------------------------------ outputs
+
+    def rate_hz(self, now: float) -> float:
+        """Commands per second over the last second."""
+        while self._command_times and now - self._command_times[0] > 1.0:
+            self._command_times.popleft()
+        return float(len(self._command_times))
+
+    def _extra(self, now: float, arrival: float | None) -> dict[str, Any]:
+        extra: dict[str, Any] = dict(self.counts)
+        extra["learner_alive"] = self.learner_alive
+        extra["rate_hz"] = self.rate_hz(now)
+        if arrival is not None:
+            extra["state_age_ms"] = 1e3 * (now - arrival)
+        if self.tube_rejected is not None:
+            extra["tube_rejected"] = self.tube_rejected
+        if self.state_rejected is not None:
+            extra["state_rejected"] = self.state_rejected
+        return extra
+
+    def _with_problem(self, status: Status) -> Status:
+        if status.last_error is None and self.problem is not None:
+            return dataclasses.replace(status, last_error=self.problem)
+        return status
+
+    def control(self, state: RobotState, arrival: float) -> tuple[bytes, bytes]:
+        """One tick from a fresh state: (command payload, status payload).
+
+        Raises:
+            ExecutorError: the controller raised (the caller reports it and brakes).
+        """
+        if self.controller is None:
+            raise DaemonStateError("control() called without a tube")
+        start = time.monotonic()
+        command, status = self.controller.step(state)
+        if self.problem is not None and self.problem.startswith(_CLEARED_BY_CONTROL):
+            self.problem = None  # control is back
+        if self.last_command is not None:  # the last check, against the command last sent
+            v_prev = np.asarray(self.last_command.v_target, dtype=float)
+            dv = self._a_max * self.settings.dt
+            v = np.clip(command.v_target, v_prev - dv, v_prev + dv)
+            v = np.clip(v, -self._v_max, self._v_max)
+            q = np.clip(command.q_target, self._q_min, self._q_max)
+            if np.any(v != command.v_target) or np.any(q != command.q_target):
+                command = dataclasses.replace(command, q_target=q, v_target=v)
+                self._note(command)
+        command_bytes = codec.encode_command(command)
+        now = time.monotonic()
+        self.last_command, self.last_status = command, status
+        self._command_times.append(now)
+        extra = self._extra(start, arrival)
+        extra["daemon_ms"] = 1e3 * (now - arrival)
+        return command_bytes, codec.encode_status(self._with_problem(status), extra)
+
+    def brake(self, stamp: float, reason: str) -> tuple[bytes | None, bytes]:
+        """A braking command (None before any command) and a ``decelerating`` status.
+
+        Each joint's velocity target moves towards zero by at most ``a_max * dt``; the position
+        target is the last one advanced by the mean velocity over ``dt``, clipped to the
+        position limits.
+        """
+        dt = self.settings.dt
+        self.problem = reason
+        command_bytes = None
+        gripper = False
+        if self.last_command is not None:
+            v0 = np.asarray(self.last_command.v_target, dtype=float)
+            v1 = np.sign(v0) * np.maximum(np.abs(v0) - self._a_max * dt, 0.0)
+            q1 = np.asarray(self.last_command.q_target, dtype=float) + 0.5 * (v0 + v1) * dt
+            q1 = np.clip(q1, self._q_min, self._q_max)
+            v1 = np.where((q1 <= self._q_min) | (q1 >= self._q_max), 0.0, v1)
+            gripper = bool(self.last_command.gripper_closed)
+            command = Command(stamp=stamp, q_target=q1, v_target=v1, gripper_closed=gripper)
+            self.last_command = command
+            self._note(command)
+            command_bytes = codec.encode_command(command)
+            self._command_times.append(time.monotonic())
+        status = self._status("decelerating", stamp, gripper)
+        now = time.monotonic()
+        return command_bytes, codec.encode_status(status, self._extra(now, self.last_state_arrival))
+
+    def _note(self, command: Command) -> None:
+        """Tell the controller which command was sent instead of its own."""
+        note = getattr(self.controller, "note_command", None)
+        if note is not None:
+            note(command)
+
+    def _status(self, mode: Any, stamp: float, gripper: bool) -> Status:
+        last = self.last_status
+        return Status(
+            stamp=stamp,
+            mode=mode,
+            tube_id=self.tube_id,
+            progress=0.0 if last is None else last.progress,
+            step=0.0 if last is None else last.step,
+            mahalanobis=math.nan if last is None else last.mahalanobis,
+            inside=False if last is None else last.inside,
+            slack=0.0 if last is None else last.slack,
+            solve_time_ms=0.0,
+            iterations=0,
+            last_error=self.problem,
+            gripper_closed=gripper,
+        )
+
+    def idle_status(self, stamp: float) -> bytes:
+        """The status while there is no tube or no state yet."""
+        if self.controller is None:
+            why = self.problem or "waiting for a tube"
+        else:
+            why = self.problem or "waiting for the robot's state"
+        status = dataclasses.replace(self._status("idle", stamp, False), last_error=why)
+        return codec.encode_status(status, self._extra(time.monotonic(), self.last_state_arrival))
+
+
+class DaemonStateError(PftError):
+    """The daemon was driven out of order (a programming error of its caller)."""
+
+
+def run_daemon(
+    options: bus.BusOptions,
+    settings: DaemonSettings,
+    exec_config: Any = None,
+    stop: bus.StopFlag | None = None,
+    factory: ControllerFactory | None = None,
+    robot: Any = None,
+) -> int:
+    """Run the executor daemon on the bus until stopped.
+
+    Args:
+        options: how to join the bus.
+        settings: daemon settings.
+        exec_config: the :class:`executor.config.ExecutorConfig` (default: its defaults with
+            ``dt = settings.dt``).
+        stop: the stop flag (SIGTERM/SIGINT installed when None).
+        factory: controller factory (default: the MPC executor); benchmarks pass a
+            controller without the solve to measure the bus alone.
+        robot: the robot model (default: :func:`robot_models.load` of ``settings.robot``).
+
+    Returns:
+        Exit status 0.
+    """
+    import robot_models
+
+    flag = stop if stop is not None else bus.StopFlag().install()
+    if exec_config is None and factory is None:
+        from executor.config import ExecutorConfig
+
+        exec_config = ExecutorConfig(dt=settings.dt)
+    model = robot if robot is not None else robot_models.load(settings.robot)
+    core = DaemonCore(model, settings, factory, exec_config)
+    keys = core.keys
+    wake = threading.Event()
+    state_slot = Inbox(wake)
+    tube_slot = Slot(wake)
+    with bus.open_session(options) as session:
+        subs = [
+            session.declare_subscriber(keys.state, state_slot.on_sample),
+            session.declare_subscriber(keys.tube, tube_slot.on_sample),
+        ]
+        command_pub = bus.declare_stream_publisher(session, keys.command, codec.COMMAND_ENCODING)
+        status_pub = session.declare_publisher(
+            keys.status, encoding=zenoh.Encoding(codec.STATUS_ENCODING)
+        )
+
+        def on_alive(sample: zenoh.Sample) -> None:
+            core.learner_alive = sample.kind == zenoh.SampleKind.PUT
+
+        subs.append(
+            session.liveliness().declare_subscriber(keys.alive("learner"), on_alive, history=True)
+        )
+        token = session.liveliness().declare_token(keys.alive("executor"))
+        try:
+            _query_tube(session, keys, core, settings.tube_query_timeout, tube_slot)
+
+            def ask_for_tube() -> None:
+                # non-blocking: the reply lands in the tube slot like a published tube
+                session.get(
+                    keys.tube, handler=_reply_to(tube_slot), timeout=settings.tube_query_timeout
+                )
+
+            _loop(
+                core,
+                settings,
+                flag,
+                wake,
+                state_slot,
+                tube_slot,
+                command_pub,
+                status_pub,
+                ask_for_tube,
+            )
+        finally:
+            token.undeclare()
+            for sub in subs:
+                sub.undeclare()
+    log.info("executor stopped")
+    return 0
+
+
+def _query_tube(
+    session: zenoh.Session, keys: bus.Keys, core: DaemonCore, timeout: float, slot: Slot
+) -> None:
+    """Ask the learner for the current tube once (unless one arrived already)."""
+    for reply in session.get(keys.tube, timeout=timeout):
+        sample = reply.ok
+        if sample is not None and slot.received == 0:
+            core.offer_tube(sample.payload.to_bytes(), f"query {keys.tube}")
+            return
+
+
+def _reply_to(slot: Slot) -> Callable[[zenoh.Reply], None]:
+    """A ``get`` reply callback that stores a tube reply in ``slot`` (never blocks)."""
+
+    def on_reply(reply: zenoh.Reply) -> None:
+        sample = reply.ok
+        if sample is not None:
+            slot.on_sample(sample)
+
+    return on_reply
+
+
+def _loop(
+    core: DaemonCore,
+    settings: DaemonSettings,
+    flag: bus.StopFlag,
+    wake: threading.Event,
+    state_slot: Inbox,
+    tube_slot: Slot,
+    command_pub: zenoh.Publisher,
+    status_pub: zenoh.Publisher,
+    ask_for_tube: Callable[[], None],
+) -> None:
+    next_idle = time.monotonic()
+    next_brake = time.monotonic()
+    # A tube put before this session's subscription reached the router is lost to it: until a
+    # tube is in hand, ask the learner's queryable again every tube_query_timeout.
+    next_ask = time.monotonic() + settings.tube_query_timeout
+    ready: list[tuple[Any, Any, Exception | None]] = []
+    ready_lock = threading.Lock()
+
+    def prepare() -> None:  # tubes are parsed and checked here, never in the control loop
+        next_tube = -math.inf
+        while not flag.is_set():
+            delay = next_tube - time.monotonic()
+            flag.wait(POLL_PERIOD if delay <= 0 else min(POLL_PERIOD, delay))
+            if time.monotonic() < next_tube:
+                continue
+            tube = tube_slot.take()
+            if tube is None:
+                continue
+            result = core.prepare_tube(tube[0], "pft tube")
+            with ready_lock:
+                ready.append(result)
+            wake.set()
+            next_tube = time.monotonic() + settings.min_tube_interval
+
+    worker = threading.Thread(target=prepare, name="pft-tube-worker", daemon=True)
+    worker.start()
+    gc.collect()
+    gc.freeze()  # the model, the solver, the modules: no full collection walks them again
+    while not flag.is_set():
+        wake.clear()
+        if core.controller is None and time.monotonic() >= next_ask:
+            ask_for_tube()
+            next_ask = time.monotonic() + settings.tube_query_timeout
+        with ready_lock:
+            results, ready[:] = list(ready), []
+        for result in results:
+            first = core.controller is None
+            core.offer_prepared(*result)
+            if first and core.controller is not None:
+                gc.collect()
+                gc.freeze()
+        fresh = None
+        state = None
+        for payload, arrival in state_slot.take_all():
+            decoded = core.offer_state(payload, arrival)
+            if decoded is not None:
+                fresh, state = (payload, arrival), decoded
+        now = time.monotonic()
+        if fresh is not None and state is not None and core.controller is not None:
+            if core.stale:
+                log.info("states are back; resuming from the measured state")
+                core.stale = False
+                core.problem = None
+            try:
+                command, status = core.control(state, fresh[1])
+            except ExecutorError as exc:
+                core.problem = f"controller failed: {type(exc).__name__}: {exc}"
+                log.error(core.problem)
+                brake_cmd, status = core.brake(state.stamp, core.problem)
+                if brake_cmd is not None:
+                    command_pub.put(brake_cmd)
+            else:
+                command_pub.put(command)
+                if core.problem is not None and not core.problem.startswith("tube rejected"):
+                    core.problem = None  # reported on this tick's status; control is back
+            status_pub.put(status)
+            next_brake = now + settings.dt
+        elif core.last_state_arrival is not None and core.controller is not None:
+            age = now - core.last_state_arrival
+            if age > settings.max_state_age and now >= next_brake:
+                stamp = core.last_state.stamp if core.last_state is not None else 0.0
+                reason = (
+                    f"state stale: newest is {1e3 * age:.0f} ms old "
+                    f"(limit {1e3 * settings.max_state_age:.0f} ms); decelerating"
+                )
+                if not core.stale:
+                    log.warning(reason)
+                    core.stale = True
+                brake_cmd, status = core.brake(stamp, reason)
+                if brake_cmd is not None:
+                    command_pub.put(brake_cmd)
+                status_pub.put(status)
+                next_brake = now + settings.dt
+        if (core.controller is None or core.last_state_arrival is None) and now >= next_idle:
+            stamp = core.last_state.stamp if core.last_state is not None else 0.0
+            status_pub.put(core.idle_status(stamp))
+            next_idle = now + settings.idle_status_period
+        core.rejections.flush(now)
+        wake.wait(POLL_PERIOD)
+    core.rejections.flush(final=True)

@@ -1,0 +1,352 @@
+"""The learner as a service on the bus (``pft learner``).
+
+At start the service reads the demonstration sets of ``DEMOS/`` and identifies the motion
+variables of each (Algorithm 2), once, with a progress bar. Then, for the robot's current
+environment, it makes the tube of the chosen motion (Algorithm 3) and puts it on
+``pft/<robot>/tube``. After that it serves:
+
+- ``pft/<robot>/environment`` (subscriber): a new environment replaces the current one; the
+  tube is re-adapted and re-published. Only the newest environment is kept while a tube is
+  being made, so a burst of scene updates costs one adaptation, not one per message.
+- ``pft/<robot>/tube`` (queryable): a ``get`` on the key answers the current tube. The query's
+  payload, when present, is an environment: the answer is then the tube for that environment
+  (the current one is not changed). Parameter ``label=NAME`` picks another motion label of the
+  demonstration sets. Errors (no tube yet, unknown label, bad environment) are error replies.
+
+Payload bytes are those of :func:`learner.tube.tube_to_json`, encoding
+``application/json;pft.tube/1``. The service declares the liveliness token
+``pft/alive/<robot>/learner`` once its first tube is published, so "alive" means "serving".
+Subscriber and queryable callbacks only hand data to the service loop; nothing is computed
+inside a Zenoh callback. Rejected environments and failed queries reach the log rate-limited
+per key (:class:`pft.bus.RejectionLog`): the first of a burst in full, then at most one
+summary line a second.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+import threading
+import time
+from collections import deque
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Final
+
+import zenoh
+
+from learner.demonstration import Demonstration, Environment
+from learner.errors import LearnerError
+from learner.io.environment_file import environment_from_json, read_environment
+from learner.motion_vars import MotionVariable
+from learner.tube import Tube, tube_to_json
+from pft import bus
+from pft.errors import PftError
+
+TUBE_ENCODING: Final = "application/json;pft.tube/1"
+"""Zenoh encoding of a tube payload."""
+
+log = logging.getLogger("pft.learner")
+
+
+class ServiceError(PftError):
+    """The learner service cannot start or answer (no sets, unknown label, ...)."""
+
+
+class UnknownLabel(ServiceError):
+    """A motion label is not among the demonstration sets.
+
+    Attributes:
+        label: the label asked for.
+        available: the labels of the demonstration sets.
+    """
+
+    def __init__(self, label: str, available: Sequence[str]) -> None:
+        self.label = label
+        self.available = list(available)
+        super().__init__(f"unknown motion label {label!r}; available: {', '.join(available)}")
+
+
+@dataclass(frozen=True)
+class LearnerSettings:
+    """How the learner service runs.
+
+    Attributes:
+        demos: the demonstration-set root ``DEMOS/`` (one folder per motion label).
+        robot: robot name in the key expressions.
+        label: the motion whose tube is published; None picks the only set (an error when
+            there are several).
+        environment: a file with the initial environment, or None to wait for one on
+            ``pft/<robot>/environment``.
+        progress: show progress bars on stderr while learning.
+    """
+
+    demos: Path
+    robot: str = "athlete"
+    label: str | None = None
+    environment: Path | None = None
+    progress: bool = True
+
+
+class MotionModels:
+    """The demonstration sets and the motion variables of each, learned once.
+
+    Args:
+        sets: label -> demonstrations.
+        variables: label -> motion variables (Algorithm 2), as
+            :func:`learner.motion_vars.identify_motion_variables` returns them.
+        scales: label -> scene scale L of the set [data units]
+            (:func:`learner.motion_vars.scene_scale`).
+    """
+
+    def __init__(
+        self,
+        sets: Mapping[str, Sequence[Demonstration]],
+        variables: Mapping[str, Sequence[MotionVariable]],
+        scales: Mapping[str, float],
+    ) -> None:
+        self.sets = {k: list(v) for k, v in sets.items()}
+        self.variables = {k: list(v) for k, v in variables.items()}
+        self.scales = dict(scales)
+
+    @property
+    def labels(self) -> list[str]:
+        """The motion labels, sorted."""
+        return sorted(self.sets)
+
+    @classmethod
+    def learn(cls, demos: Path, progress: bool = True) -> MotionModels:
+        """Read ``demos`` and identify the motion variables of every set.
+
+        Raises:
+            DemonstrationError: a folder or file is malformed.
+            MotionVariableError: the variables of a set cannot be identified.
+        """
+        from tqdm import tqdm
+
+        from learner.io.demo_files import read_demo_sets
+        from learner.motion_vars import identify_motion_variables, scene_scale
+
+        sets = read_demo_sets(demos)
+        variables = {}
+        scales = {}
+        bar = tqdm(
+            sets.items(),
+            desc="learning motion variables",
+            unit="set",
+            disable=not progress,
+            file=sys.stderr,
+        )
+        for label, demo_list in bar:
+            bar.set_postfix_str(f"{label} ({len(demo_list)} demos)")
+            scales[label] = scene_scale(demo_list)
+            variables[label] = identify_motion_variables(demo_list, scale=scales[label])
+        return cls(sets, variables, scales)
+
+    def tube(self, label: str, env: Environment) -> Tube:
+        """The tube of ``label`` for ``env`` (Algorithm 3).
+
+        Raises:
+            UnknownLabel: ``label`` is not a demonstration set.
+            TubeConstructionError: the tube cannot be made for ``env``.
+        """
+        from learner.construction import make_pft
+
+        if label not in self.sets:
+            raise UnknownLabel(label, self.labels)
+        return make_pft(
+            self.sets[label], env, self.variables[label], scale=self.scales[label], label=label
+        )
+
+
+class _Inbox:
+    """Environments and queries handed from the callbacks to the service loop."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._environment: bytes | None = None
+        self.queries: deque[zenoh.Query] = deque(maxlen=256)
+        self.wake = threading.Event()
+
+    def on_environment(self, sample: zenoh.Sample) -> None:
+        data = sample.payload.to_bytes()
+        with self._lock:
+            self._environment = data
+        self.wake.set()
+
+    def on_query(self, query: zenoh.Query) -> None:
+        self.queries.append(query)
+        self.wake.set()
+
+    def take_environment(self) -> bytes | None:
+        with self._lock:
+            data, self._environment = self._environment, None
+        return data
+
+
+class LearnerService:
+    """The service's state: the models, the current environment and its tube.
+
+    Args:
+        models: the learned motion models.
+        settings: the service settings.
+    """
+
+    def __init__(self, models: MotionModels, settings: LearnerSettings) -> None:
+        self.models = models
+        self.settings = settings
+        if settings.label is None:
+            if len(models.labels) != 1:
+                raise ServiceError(
+                    f"{settings.demos} holds {len(models.labels)} motion labels "
+                    f"({', '.join(models.labels)}); choose one with --label"
+                )
+            self.label = models.labels[0]
+        else:
+            if settings.label not in models.sets:
+                raise UnknownLabel(settings.label, models.labels)
+            self.label = settings.label
+        self.environment: Environment | None = None
+        self.tube: Tube | None = None
+        self.tube_bytes: bytes | None = None
+        self.adaptations = 0
+        self.last_error: str | None = None
+        self.keys = bus.Keys(settings.robot)
+        self.rejections = bus.RejectionLog(log)
+        """The log lines of rejected environments and failed queries, limited per key."""
+
+    def adapt(self, env: Environment) -> bytes:
+        """Make the tube for ``env``, make it current, and return its payload.
+
+        Raises:
+            LearnerError: the tube cannot be made (the current tube is kept).
+        """
+        t0 = time.perf_counter()
+        tube = self.models.tube(self.label, env)
+        data = tube_to_json(tube)
+        bus.check_payload_size("tube", len(data))
+        self.environment, self.tube, self.tube_bytes = env, tube, data
+        self.adaptations += 1
+        log.info(
+            "tube %s for %s: %d steps of %.3f s, %d bytes, made in %.2f s",
+            tube.id(),
+            self.label,
+            tube.n_steps,
+            tube.dt,
+            len(data),
+            time.perf_counter() - t0,
+        )
+        return data
+
+    def on_environment(self, payload: bytes) -> bytes | None:
+        """Adapt to an environment payload; returns the new tube payload, or None on error."""
+        try:
+            bus.check_payload_size("environment", len(payload))
+            env = environment_from_json(payload, self.keys.environment)
+            return self.adapt(env)
+        except (LearnerError, PftError) as exc:
+            self.last_error = str(exc)
+            reason = f"environment rejected, the current tube stays: {exc}"
+            self.rejections.rejected(self.keys.environment, reason, logging.ERROR)
+            return None
+
+    def answer(self, label: str | None, payload: bytes | None) -> bytes:
+        """The tube payload a query asks for.
+
+        Args:
+            label: the motion label (None: the service's).
+            payload: an environment payload (None or empty: the current environment).
+
+        Raises:
+            LearnerError, ServiceError: no tube yet, unknown label, bad environment, or no
+                tube possible.
+        """
+        wanted = self.label if label is None else label
+        if not payload:
+            if wanted == self.label:
+                if self.tube_bytes is None:
+                    raise ServiceError("no tube yet: no environment has been received")
+                return self.tube_bytes
+            if self.environment is None:
+                raise ServiceError("no environment yet to make a tube for")
+            return tube_to_json(self.models.tube(wanted, self.environment))
+        bus.check_payload_size("environment", len(payload))
+        env = environment_from_json(payload, "query payload")
+        return tube_to_json(self.models.tube(wanted, env))
+
+
+def _serve_query(service: LearnerService, key: str, query: zenoh.Query) -> None:
+    label = query.parameters.get("label")
+    payload = query.payload.to_bytes() if query.payload is not None else None
+    try:
+        data = service.answer(label, payload)
+    except (LearnerError, PftError) as exc:
+        query.reply_err(str(exc))
+        reason = f"query {query.selector} answered with an error: {exc}"
+        service.rejections.rejected(f"queries on {key}", reason)
+    else:
+        query.reply(key, data, encoding=zenoh.Encoding(TUBE_ENCODING))
+    finally:
+        query.drop()
+
+
+def run_learner(
+    options: bus.BusOptions, settings: LearnerSettings, stop: bus.StopFlag | None = None
+) -> int:
+    """Learn once, then serve tubes on the bus until stopped.
+
+    Args:
+        options: how to join the bus.
+        settings: the service settings.
+        stop: the stop flag (SIGTERM/SIGINT installed when None).
+
+    Returns:
+        Exit status 0.
+
+    Raises:
+        LearnerError: the demonstrations or the initial environment are malformed.
+    """
+    flag = stop if stop is not None else bus.StopFlag().install()
+    keys = bus.Keys(settings.robot)
+    initial = read_environment(settings.environment) if settings.environment else None
+    log.info("learning the motion models of %s", settings.demos)
+    try:
+        with flag.interrupting():
+            models = MotionModels.learn(settings.demos, progress=settings.progress)
+            service = LearnerService(models, settings)
+            first = service.adapt(initial) if initial is not None else None
+    except bus.Interrupted:
+        log.info("stopped while learning")
+        return 0
+    inbox = _Inbox()
+    with bus.open_session(options) as session:
+        sub = session.declare_subscriber(keys.environment, inbox.on_environment)
+        queryable = session.declare_queryable(keys.tube, inbox.on_query)
+        publisher = session.declare_publisher(keys.tube, encoding=zenoh.Encoding(TUBE_ENCODING))
+        token: zenoh.LivelinessToken | None = None
+        try:
+            if first is not None:
+                publisher.put(first)
+            else:
+                log.info("waiting for an environment on %s", keys.environment)
+            while not flag.is_set():
+                inbox.wake.clear()
+                if service.tube is not None and token is None:
+                    token = session.liveliness().declare_token(keys.alive("learner"))
+                data = inbox.take_environment()
+                if data is not None:
+                    tube = service.on_environment(data)
+                    if tube is not None:
+                        publisher.put(tube)
+                while inbox.queries and not flag.is_set():
+                    _serve_query(service, keys.tube, inbox.queries.popleft())
+                service.rejections.flush()
+                inbox.wake.wait(0.1)
+            service.rejections.flush(final=True)
+        finally:
+            if token is not None:
+                token.undeclare()
+            queryable.undeclare()
+            sub.undeclare()
+    return 0

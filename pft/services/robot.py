@@ -1,0 +1,411 @@
+"""The simulated robot as a process on the bus (``pft sim``).
+
+Every period ``dt`` of wall time (scaled by ``time_scale``) the process:
+
+1. takes the newest command from ``pft/<robot>/command`` (the subscriber callback only stores
+   the bytes; decoding happens here, in the loop);
+2. applies every push received on ``pft/<robot>/disturb`` since the last period, in order;
+3. steps :class:`pft.sim.plant.Plant` by ``dt`` with the command, and publishes the measured
+   state on ``pft/<robot>/state`` (binary ``pft.state/1``, :mod:`pft.codec`).
+
+A robot's servo loop must not keep following a command whose sender died: when no new command
+has arrived for ``command_timeout`` seconds the plant is commanded to hold the current joint
+positions at zero velocity (a watchdog, reported on ``pft/<robot>/sim``). Before the first
+command, the robot holds its initial configuration.
+
+With ``lockstep`` the period is not waited out on the wall clock alone: after publishing a
+state the process waits for the command answering it (same stamp), then steps, at most
+``time_scale`` times faster than real time. The simulation then runs as fast as the
+controller allows, never ahead of it (the demo uses this to finish in under a minute).
+
+Once a second, and on request (a Zenoh query on the same key, answered after the next step),
+the process puts its facts on ``pft/<robot>/sim``: JSON ``pft.sim/1`` with the simulated
+time, the plant metrics (limit excesses, wheel drift, box state), the number of commands
+applied and rejected, pushes applied, and watchdog trips. It declares the liveliness token
+``pft/alive/<robot>/robot``. A rejected command or push is counted there; the log gets the
+first of a burst in full and then at most one summary a second per key
+(:class:`pft.bus.RejectionLog`).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import threading
+import time
+from collections import deque
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass
+from typing import Any, Final
+
+import numpy as np
+import zenoh
+
+from executor.state import Command, RobotState
+from learner.demonstration import Environment
+from pft import bus, codec
+from pft.errors import PftError
+from pft.sim import disturbance
+from pft.sim.plant import Plant, PlantConfig, PlantError
+
+SIM_SCHEMA: Final = "pft.sim/1"
+
+log = logging.getLogger("pft.sim")
+
+
+class SimSettingsError(PftError):
+    """A setting of the simulated robot is out of range.
+
+    Attributes:
+        field: the setting.
+        value: the offending value.
+    """
+
+    def __init__(self, field: str, value: object, reason: str) -> None:
+        self.field = field
+        self.value = value
+        super().__init__(f"sim setting {field} = {value!r}: {reason}")
+
+
+@dataclass(frozen=True)
+class SimSettings:
+    """How the simulated robot runs.
+
+    Attributes:
+        robot: robot model name (:func:`robot_models.load`), also the key-expression chunk.
+        dt: state period [s] (simulated time per step), > 0.
+        time_scale: simulated seconds per wall-clock second, > 0 (1: real time).
+        configuration: the robot's named initial configuration.
+        command_timeout: hold position when no command arrived for this long [s] of simulated
+            time, > 0.
+        box: the box's grasp point (top centre), shape (3,) [m], or None for no box.
+        platform: the platform's top centre, shape (3,) [m], or None.
+        box_height: the box's height [m].
+        facts_period: period of the ``pft/<robot>/sim`` facts [s] of wall time.
+        lockstep: step as soon as the command answering the last state has arrived (at
+            most ``time_scale`` times faster than real time), instead of on the wall clock;
+            the simulation then runs as fast as the controller allows, and waits for it (up
+            to ``command_timeout`` of wall time, then the watchdog holds position).
+    """
+
+    robot: str = "athlete"
+    dt: float = 0.02
+    time_scale: float = 1.0
+    configuration: str = "manipulate"
+    command_timeout: float = 0.2
+    box: tuple[float, float, float] | None = None
+    platform: tuple[float, float, float] | None = None
+    box_height: float = 0.0
+    facts_period: float = 1.0
+    lockstep: bool = False
+
+    def __post_init__(self) -> None:
+        for name in ("dt", "time_scale", "command_timeout", "facts_period"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise SimSettingsError(name, value, "must be a positive number")
+        if not (math.isfinite(self.box_height) and self.box_height >= 0):
+            raise SimSettingsError("box_height", self.box_height, "must be >= 0 [m]")
+
+
+def scene_settings(env: Environment, robot: str = "athlete", **kw: Any) -> SimSettings:
+    """Settings that place the box and platform of a box-to-platform environment.
+
+    Args:
+        env: the environment with points ``box`` (grasp point) and ``platform`` (top centre),
+            3-D, as :func:`pft.sim.box_task.random_environment` draws them.
+        robot: robot name; its task scene gives the box height and initial configuration.
+        **kw: other :class:`SimSettings` fields.
+
+    Raises:
+        SimSettingsError: the environment lacks ``box`` or ``platform`` or is not 3-D.
+    """
+    from pft.sim import box_task
+
+    for name in ("box", "platform"):
+        if name not in env.positions:
+            raise SimSettingsError("environment", sorted(env.positions), f"has no {name!r}")
+        if env.positions[name].shape != (3,):
+            raise SimSettingsError(name, env.positions[name].tolist(), "must be 3-D")
+    scene = box_task.scene_for(robot)
+    box = tuple(float(x) for x in env.positions["box"])
+    platform = tuple(float(x) for x in env.positions["platform"])
+    kw.setdefault("configuration", scene.configuration)
+    return SimSettings(
+        robot=robot,
+        box=(box[0], box[1], box[2]),
+        platform=(platform[0], platform[1], platform[2]),
+        box_height=scene.box_height,
+        **kw,
+    )
+
+
+class _Inbox:
+    """What the subscriber callbacks hand to the loop: the newest command, every push.
+
+    Callbacks only store bytes (no decoding, no Zenoh calls); the loop takes them.
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._command: bytes | None = None
+        self._pushes: deque[bytes] = deque(maxlen=64)
+        self.command_arrived = threading.Event()
+
+    def on_command(self, sample: zenoh.Sample) -> None:
+        data = sample.payload.to_bytes()
+        with self._lock:
+            self._command = data
+        self.command_arrived.set()
+
+    def on_disturb(self, sample: zenoh.Sample) -> None:
+        data = sample.payload.to_bytes()
+        with self._lock:
+            self._pushes.append(data)
+
+    def pending_stamp(self) -> float | None:
+        """The stamp of the command not yet taken (read from its header), or None."""
+        with self._lock:
+            data = self._command
+        if data is None or len(data) < codec.HEADER_SIZE:
+            return None
+        stamp = float(np.frombuffer(data, dtype="<f8", count=1, offset=8)[0])
+        return stamp if math.isfinite(stamp) else None
+
+    def take(self) -> tuple[bytes | None, list[bytes]]:
+        with self._lock:
+            command, self._command = self._command, None
+            pushes = list(self._pushes)
+            self._pushes.clear()
+        return command, pushes
+
+
+class SimulatedRobot:
+    """The plant with command decoding, a watchdog and facts; no Zenoh (the loop adds it).
+
+    Args:
+        settings: how to run.
+        robot: the loaded robot model, or None to load ``settings.robot``.
+    """
+
+    def __init__(self, settings: SimSettings, robot: Any = None) -> None:
+        import robot_models
+
+        self.settings = settings
+        self.robot = robot if robot is not None else robot_models.load(settings.robot)
+        configs: Mapping[str, Any] = self.robot.configurations
+        if settings.configuration not in configs:
+            raise SimSettingsError(
+                "configuration", settings.configuration, f"not one of {sorted(configs)}"
+            )
+        self.q0 = np.array(configs[settings.configuration], dtype=float)
+        self.plant = Plant(
+            self.robot,
+            self.q0,
+            PlantConfig(),
+            box=None if settings.box is None else np.array(settings.box),
+            platform=None if settings.platform is None else np.array(settings.platform),
+            box_height=settings.box_height,
+        )
+        self.n_joints = int(self.robot.n_joints)
+        self._command: Command | None = None
+        self._command_time = -math.inf
+        self.commands_applied = 0
+        self.commands_rejected = 0
+        self.pushes_applied = 0
+        self.pushes_rejected = 0
+        self.watchdog_trips = 0
+        self.holding = True
+        self.last_error: str | None = None
+        self.last_command_stamp = -math.inf
+        self.keys = bus.Keys(settings.robot)
+        self.rejections = bus.RejectionLog(log)
+        """The log lines of rejected commands and pushes, at most one per key per second."""
+
+    def _hold(self) -> Command:
+        q = self.plant.state.q
+        sq = self.robot.joint_slice_q
+        return Command(
+            stamp=self.plant.time,
+            q_target=np.array(q[sq]),
+            v_target=np.zeros(self.n_joints),
+            gripper_closed=self.plant.gripper_closed,
+        )
+
+    def offer_command(self, payload: bytes) -> None:
+        """Decode a command payload; a bad one is counted and reported, never applied."""
+        try:
+            bus.check_payload_size("command", len(payload))
+            self._command = codec.decode_command(payload, n_joints=self.n_joints)
+        except (codec.CodecError, bus.PayloadTooLarge) as exc:
+            self.commands_rejected += 1
+            self.last_error = f"command rejected: {exc}"
+            self.rejections.rejected(self.keys.command, self.last_error)
+            return
+        self._command_time = self.plant.time
+        self.last_command_stamp = self._command.stamp
+        if self.holding:
+            self.holding = False
+
+    def offer_push(self, payload: bytes) -> None:
+        """Decode and apply a push now; a bad one is counted and reported."""
+        try:
+            bus.check_payload_size("disturb", len(payload))
+            push = disturbance.decode(payload)
+            self.plant.apply(push)
+        except (disturbance.DisturbanceError, PlantError, bus.PayloadTooLarge) as exc:
+            self.pushes_rejected += 1
+            self.last_error = f"push rejected: {exc}"
+            self.rejections.rejected(self.keys.disturb, self.last_error)
+            return
+        self.pushes_applied += 1
+        log.info("applied push %s at t=%.3f s", disturbance.kind(push), self.plant.time)
+
+    def expire_command(self) -> None:
+        """Treat the current command as too old: the next step holds position."""
+        self._command_time = -math.inf
+
+    def step(self) -> RobotState:
+        """Step the plant by ``dt`` with the current command (or hold) and return the state."""
+        late = self.plant.time - self._command_time > self.settings.command_timeout + 1e-9
+        if self._command is not None and self.settings.lockstep and self._command_time > -math.inf:
+            late = False  # in lockstep the loop waits for the answer (a wall-clock watchdog)
+        if self._command is None or late:
+            if self._command is not None and not self.holding:
+                self.watchdog_trips += 1
+                self.last_error = (
+                    f"no command for {self.settings.command_timeout:.3f} s: holding position"
+                )
+                log.warning(self.last_error)
+            self.holding = True
+            self._command = None
+            command = self._hold()
+        else:
+            command = self._command
+            self.commands_applied += 1
+        return self.plant.step(command, self.settings.dt)
+
+    def facts(self) -> dict[str, Any]:
+        """The ``pft.sim/1`` facts (JSON-ready)."""
+        metrics = asdict(self.plant.metrics)
+        return {
+            "schema": SIM_SCHEMA,
+            "robot": self.settings.robot,
+            "time": self.plant.time,
+            "holding": self.holding,
+            "commands_applied": self.commands_applied,
+            "commands_rejected": self.commands_rejected,
+            "pushes_applied": self.pushes_applied,
+            "pushes_rejected": self.pushes_rejected,
+            "watchdog_trips": self.watchdog_trips,
+            "last_error": self.last_error,
+            "tool_position": self.plant.tool_position().tolist(),
+            "box_position": None
+            if self.plant.box_position is None
+            else self.plant.box_position.tolist(),
+            "metrics": metrics,
+        }
+
+
+def run_sim(
+    options: bus.BusOptions,
+    settings: SimSettings,
+    stop: bus.StopFlag | None = None,
+    max_steps: int | None = None,
+) -> int:
+    """Run the simulated robot on the bus until stopped.
+
+    Args:
+        options: how to join the bus.
+        settings: the simulation settings.
+        stop: the stop flag (SIGTERM/SIGINT installed when None).
+        max_steps: stop after this many steps (None: run until stopped).
+
+    Returns:
+        Exit status 0.
+    """
+    flag = stop if stop is not None else bus.StopFlag().install()
+    sim = SimulatedRobot(settings)
+    keys = sim.keys
+    inbox = _Inbox()
+    period = settings.dt / settings.time_scale
+    queries: deque[zenoh.Query] = deque(maxlen=64)
+    with bus.open_session(options) as session:
+        subs = [
+            session.declare_subscriber(keys.command, inbox.on_command),
+            session.declare_subscriber(keys.disturb, inbox.on_disturb),
+        ]
+        queryable = session.declare_queryable(keys.sim, queries.append)
+        state_pub = bus.declare_stream_publisher(session, keys.state, codec.STATE_ENCODING)
+        facts_pub = session.declare_publisher(keys.sim, encoding=zenoh.Encoding("application/json"))
+        token = session.liveliness().declare_token(keys.alive("robot"))
+        log.info("simulated %s publishing state every %.3f s", settings.robot, settings.dt)
+        try:
+            next_tick = time.monotonic()
+            next_facts = next_tick
+            steps = 0
+            while not flag.is_set() and (max_steps is None or steps < max_steps):
+                if settings.lockstep and steps > 0:
+                    _await_answer(sim, inbox, sim.plant.time, settings, flag)
+                command, pushes = inbox.take()
+                if command is not None:
+                    sim.offer_command(command)
+                for push in pushes:
+                    sim.offer_push(push)
+                state = sim.step()
+                state_pub.put(codec.encode_state(state))
+                steps += 1
+                now = time.monotonic()
+                sim.rejections.flush(now)
+                if queries or now >= next_facts:
+                    data = json.dumps(sim.facts()).encode()
+                    while queries:
+                        query = queries.popleft()
+                        query.reply(keys.sim, data)
+                        query.drop()
+                    if now >= next_facts:
+                        facts_pub.put(data)
+                        next_facts = now + settings.facts_period
+                next_tick += period
+                delay = next_tick - time.monotonic()
+                if delay < -period:  # fell behind by more than a period: do not burst
+                    next_tick = time.monotonic()
+                elif delay > 0:
+                    flag.wait(delay)
+            facts_pub.put(json.dumps(sim.facts()).encode())
+            sim.rejections.flush(final=True)
+        finally:
+            token.undeclare()
+            queryable.undeclare()
+            for sub in subs:
+                sub.undeclare()
+    return 0
+
+
+def _await_answer(
+    sim: SimulatedRobot,
+    inbox: _Inbox,
+    stamp: float,
+    settings: SimSettings,
+    flag: bus.StopFlag,
+) -> None:
+    """Lockstep: wait until a command answering the state of ``stamp`` has arrived.
+
+    Returns at once while the robot holds position (never commanded, or after the watchdog
+    tripped: nobody to wait for); when no answer comes within ``command_timeout`` of wall
+    time, the watchdog trips so the next step does not replay a stale command.
+    """
+    if sim.holding:
+        return
+    deadline = time.monotonic() + settings.command_timeout
+    while not flag.is_set():
+        pending = inbox.pending_stamp()
+        if pending is not None and pending >= stamp - 1e-9:
+            return
+        remaining = deadline - time.monotonic()
+        if remaining <= 0:
+            sim.expire_command()
+            return
+        inbox.command_arrived.wait(min(remaining, 0.02))
+        inbox.command_arrived.clear()

@@ -1,1 +1,0 @@
-"""Subcommands of ``pft`` that belong to robot_models (see :mod:`learner.cli`)."""

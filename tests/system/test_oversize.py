@@ -1,0 +1,117 @@
+"""Oversized tube payloads on Zenoh with real processes: the cap, then the transport limit.
+
+The simulated ATHLETE (real time, 50 Hz) and the executor daemon follow the tube; this test is
+the router. Its own receive limit is raised to 64 MiB by a configuration file (which
+:func:`pft.bus.make_config` leaves alone), so that a message beyond the daemon's limit is
+forwarded to the daemon and meets the daemon's own transport.
+
+1. A payload one byte over the tube cap (16 MiB + 1), below the transport limit (17 MiB):
+   delivered, rejected by the cap before decoding, the reason on the status.
+2. A 20 MiB payload, beyond the transport limit: the daemon's Zenoh stops reassembling it at
+   the limit and drops it. The daemon never sees it (nothing counted), the link stays up (the
+   daemon's liveliness token is never withdrawn) and the control loop runs on.
+3. A valid tube after that is switched to, and the commands never stopped: at least 45 in
+   every second, none more than 150 ms apart, every one within the joint limits.
+"""
+
+import json
+import time
+
+import faultnet as fn
+import pytest
+import zenoh
+from processes import LoopbackSystem
+
+import robot_models
+from pft import bus
+
+LIMIT = 64 * 1024 * 1024
+"""The test router's receive limit [bytes]."""
+
+
+@pytest.fixture(scope="module")
+def scenes(tmp_path_factory):
+    root = tmp_path_factory.mktemp("oversize_scenes")
+    return fn.write_scene(root / "first", seed=1), fn.write_scene(root / "second", seed=2)
+
+
+def test_payloads_beyond_the_cap_and_beyond_the_transport_limit(scenes, tmp_path):
+    first, second = scenes
+    assert first.tube.id() != second.tube.id()
+    robot = robot_models.load("athlete")
+    cap = bus.PAYLOAD_CAPS["tube"]
+    assert cap < cap + 1 < bus.max_message_size() < 20 * 2**20 < LIMIT
+    config = tmp_path / "router.json5"
+    config.write_text(json.dumps({"transport": {"link": {"rx": {"max_message_size": LIMIT}}}}))
+    withdrawn: list[float] = []
+
+    def on_alive(sample: zenoh.Sample) -> None:
+        if sample.kind == zenoh.SampleKind.DELETE:
+            withdrawn.append(time.monotonic())
+
+    block = zenoh.CongestionControl.BLOCK  # the router's own queue must not drop it first
+    with LoopbackSystem(tmp_path / "logs", config_file=config) as system:
+        session = system.session
+        rec = fn.Recorder(session)
+        session.liveliness().declare_subscriber(fn.KEYS.alive("executor"), on_alive)
+        fn.serve_tube(session, first.tube_bytes)
+        system.start("sim", fn.sim_argv(system.port, first))
+        system.start("executor", fn.executor_argv(system.port))
+        system.wait_alive(["robot", "executor"], timeout=60.0)
+        t0, start = rec.wait_status(fn.tracking, timeout=60.0, what="tracking")
+        assert start.status.tube_id == first.tube.id()
+
+        # 1. over the cap, under the transport limit: rejected by the cap, reason on status
+        t = time.monotonic()
+        session.put(fn.KEYS.tube, b" " * (cap + 1), congestion_control=block)
+        _, msg = rec.wait_status(
+            lambda m: m.extra["tubes_rejected"] == 1, timeout=20.0, since=t, what="cap rejection"
+        )
+        reason = f"tube payload of {cap + 1} bytes exceeds the cap of {cap} bytes"
+        assert msg.extra["tube_rejected"] == reason
+        assert msg.status.tube_id == first.tube.id()
+
+        # 2. over the transport limit: dropped by the daemon's Zenoh, nothing else happens
+        t = time.monotonic()
+        session.put(fn.KEYS.tube, b"{" * (20 * 2**20), congestion_control=block)
+        time.sleep(3.0)
+        after_big = rec.newest_status()
+        assert system.running("executor")
+        assert after_big.extra["tubes_rejected"] == 1 and after_big.extra["tubes"] == 1
+        assert after_big.status.tube_id == first.tube.id()
+
+        # 3. a valid tube still arrives and is switched to
+        t_valid = time.monotonic()
+        session.put(fn.KEYS.tube, second.tube_bytes, congestion_control=block)
+        t_switch, switched = rec.wait_status(
+            lambda m: m.status.tube_id == second.tube.id(),
+            timeout=10.0,
+            since=t_valid,
+            what="the switch to the valid tube",
+        )
+        time.sleep(1.0)
+        t_end = time.monotonic()
+        assert system.running("executor") and system.running("sim")
+        assert withdrawn == []  # the daemon's link was never closed
+        system.stop_cleanly("executor", within=2.0)
+    assert switched.extra["tubes"] == 2 and switched.extra["tubes_rejected"] == 1
+    # the control loop never stopped
+    times = rec.command_times(t0, t_end)
+    hz = fn.rate_windows(times, t0, t_end)
+    gap = max(fn.gaps(times))
+    assert min(hz) >= 45, hz
+    assert gap <= 0.15, f"a gap of {1e3 * gap:.0f} ms between commands"
+    stale = [
+        m.status.last_error
+        for _, m in rec.status_messages(t0)
+        if m.status.mode == "decelerating" and "state stale" in (m.status.last_error or "")
+    ]
+    assert stale == []
+    check = fn.check_commands(rec.command_list(t0, t_end), robot.limits)
+    assert check.within_limits(), check.worst
+    print(
+        f"FIGURE oversize: {cap + 1}-byte tube rejected by the cap ('{reason}'); 20 MiB tube "
+        f"dropped by the daemon's transport (limit {bus.max_message_size()} bytes), link kept; "
+        f"valid tube switched to {t_switch - t_valid:.2f} s after its put; commands per 1-s "
+        f"window {min(hz)}-{max(hz)}, largest gap {1e3 * gap:.0f} ms"
+    )

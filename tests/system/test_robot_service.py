@@ -1,0 +1,76 @@
+"""The simulated robot as a real process on a real Zenoh bus on loopback."""
+
+import json
+import time
+
+import numpy as np
+from processes import Samples
+
+import robot_models
+from executor.state import Command
+from pft import codec
+from pft.sim import disturbance
+
+
+def newest(states):
+    """The newest state of the simulated ATHLETE."""
+    return codec.decode_state(states.items[-1], nq=43, nv=42)
+
+
+def facts(session):
+    for reply in session.get("pft/athlete/sim", timeout=5.0):
+        if reply.ok is not None:
+            return json.loads(reply.ok.payload.to_bytes())
+    raise AssertionError("no facts")
+
+
+def test_sim_process_steps_commands_pushes_and_watchdog(system):
+    robot = robot_models.load("athlete")
+    sq = robot.joint_slice_q
+    session = system.session
+    states = Samples(session, "pft/athlete/state")
+    system.start("sim", system.client("sim"))
+    system.wait_alive(["robot"], timeout=30.0)
+    states.wait(5, timeout=30.0)
+    first = newest(states)
+    q0 = np.asarray(robot.configurations["manipulate"])
+    # before any command the robot holds its initial configuration
+    np.testing.assert_allclose(first.q[sq], q0[sq], atol=1e-9)
+    stamps = [codec.decode_state(b).stamp for b in states.items[:5]]
+    np.testing.assert_allclose(np.diff(stamps), 0.02, atol=1e-12)
+
+    # a command moves limb 1's hip pitch 0.05 rad; the others stay
+    target = q0[sq].copy()
+    target[1] += 0.05
+    deadline = time.monotonic() + 3.0
+    while time.monotonic() < deadline:
+        stamp = newest(states).stamp
+        cmd = Command(stamp, target, np.zeros(36), gripper_closed=False)
+        session.put("pft/athlete/command", codec.encode_command(cmd))
+        time.sleep(0.02)
+    now = newest(states)
+    assert abs(now.q[sq][1] - target[1]) < 2e-3
+    np.testing.assert_allclose(np.delete(now.q[sq], 1), np.delete(q0[sq], 1), atol=5e-3)
+
+    # commands stop: the watchdog holds position after 0.2 s
+    time.sleep(0.6)
+    f = facts(session)
+    assert f["schema"] == "pft.sim/1"
+    assert f["watchdog_trips"] == 1 and f["holding"] is True
+    assert f["commands_applied"] > 50
+
+    # a malformed command and a malformed push are counted, never applied
+    short = Command(0.0, np.zeros(3), np.zeros(3), gripper_closed=True)
+    session.put("pft/athlete/command", codec.encode_command(short))
+    session.put("pft/athlete/disturb", b'{"schema": "pft.disturbance/1", "type": "kick"}')
+    push = disturbance.ChassisPush(linear=(0.05, 0, 0), angular=(0, 0, 0), duration=0.2)
+    session.put("pft/athlete/disturb", disturbance.encode(push))
+    time.sleep(0.5)
+    f = facts(session)
+    assert f["commands_rejected"] == 1
+    assert f["pushes_rejected"] == 1 and f["pushes_applied"] == 1
+    assert system.running("sim")
+    system.stop_cleanly("sim", within=2.0)
+    log = system.output("sim")
+    assert "command rejected: command payload, q_target: has 3 joints, the robot has 36" in log
+    assert "applied push chassis_push" in log
