@@ -67,14 +67,8 @@ from learner.motion_vars import (
     identify_motion_variables,
     scene_scale,
 )
-from learner.normalize import (
-    normalize_demo,
-    quat_conjugate,
-    quat_log,
-    quat_mean,
-    quat_multiply,
-    wrap_angle,
-)
+from learner.normalize import normalize_demo
+from learner.rotations import quat_conjugate, quat_log, quat_mean, quat_multiply, wrap_angle
 from learner.similar import (
     default_n_similar,
     extract_relevant_states,

@@ -69,6 +69,18 @@ class KeyTimeMismatch(MotionVariableError):
         )
 
 
+class NormalizationError(LearnerError):
+    """A demonstration cannot be normalised onto the requested targets.
+
+    Attributes:
+        demo: name of the demonstration ("" when not known).
+    """
+
+    def __init__(self, message: str, demo: str = "") -> None:
+        self.demo = demo
+        super().__init__(f"demonstration {demo!r}: {message}" if demo else message)
+
+
 class TubeConstructionError(LearnerError):
     """A tube cannot be made for the requested environment (missing object, too few demos)."""
 

@@ -74,7 +74,7 @@ from numpy.typing import ArrayLike, NDArray
 from learner.demonstration import EFFECTOR, Demonstration
 from learner.errors import MotionVariableError
 from learner.keytimes import contact_at_keys, key_time_table
-from learner.normalize import quat_conjugate, quat_log, quat_mean, quat_multiply, wrap_angle
+from learner.rotations import quat_conjugate, quat_log, quat_mean, quat_multiply, wrap_angle
 
 __all__ = [
     "DEFAULT_ORIENTATION_THRESHOLD",

@@ -17,7 +17,7 @@ demonstration's own displacements in both. The normalisation maps each segment's
 ``c_demo`` (between consecutive key targets) onto ``c_new`` by a scale ``rho = |c_new| /
 |c_demo|`` and a rotation by the angle ``phi``: in 2D the angle between the chords, in 3D
 the angle of the rotation the normalisation actually applies
-(:func:`learner.normalize.segment_rotation`: yaw about the vertical, then tilt), so the
+(:func:`learner.rotations.segment_rotation`: yaw about the vertical, then tilt), so the
 distance is
 
     dist(d) = sqrt( sum over segments of  log(rho_s)^2 + phi_s^2 )
@@ -48,14 +48,12 @@ from learner.demonstration import Demonstration, Environment
 from learner.errors import TubeConstructionError
 from learner.keytimes import key_times
 from learner.motion_vars import MotionVariable
-from learner.normalize import (
-    KeyTarget,
-    RelativeTarget,
+from learner.normalize import KeyTarget, RelativeTarget, resolve_key_targets
+from learner.rotations import (
     quat_conjugate,
     quat_exp,
     quat_log,
     quat_multiply,
-    resolve_key_targets,
     segment_rotation,
     wrap_angle,
 )

@@ -12,7 +12,7 @@ from learner.motion_vars import (
     scene_scale,
     variables_from_obj,
 )
-from learner.normalize import quat_exp, quat_log
+from learner.rotations import quat_exp, quat_log
 
 # Hand-made scenes: box and bin anywhere, x fixed at (5, 5); straight strokes.
 BOXES = [(1.0, 1.0), (8.0, 2.0), (2.0, 7.0), (6.0, 8.0), (4.0, 3.0)]

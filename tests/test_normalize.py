@@ -2,21 +2,18 @@ import numpy as np
 import pytest
 
 from learner.demonstration import EFFECTOR, Demonstration
-from learner.normalize import (
+from learner.errors import NormalizationError
+from learner.normalize import RelativeTarget, normalize_demo, resolve_key_targets, segment_transform
+from learner.rotations import (
     HEADING_TOL,
-    NormalizationError,
-    RelativeTarget,
-    normalize_demo,
     quat_conjugate,
     quat_exp,
     quat_from_matrix,
     quat_log,
     quat_mean,
     quat_multiply,
-    resolve_key_targets,
     rotation_between,
     segment_rotation,
-    segment_transform,
     wrap_angle,
 )
 

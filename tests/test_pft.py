@@ -192,7 +192,7 @@ def test_variables_as_json_objects(to_bin):
 
 
 def test_quaternions_are_carried_into_a_3d_tube():
-    from learner.normalize import quat_exp
+    from learner.rotations import quat_exp
     from pft.sim import box_task
 
     base = box_task.generate(5, 1)

@@ -59,7 +59,7 @@ speed.
 
 **Tube widths.** The platform may stand on any side of the box: the learner's 3D normalisation
 yaws each segment about the vertical before it tilts it
-(:func:`learner.normalize.segment_rotation`), so a lifted carry in one heading maps onto a
+(:func:`learner.rotations.segment_rotation`), so a lifted carry in one heading maps onto a
 lifted carry in any other. The placement rules alone decide the headings: for ATHLETE mostly
 across the limb (of 200 scenes, 153 carry within 30 degrees of +y or -y and 8 within 30 degrees
 of +-x, since the sector's radial depth, 0.70 m, is less than the least separation, 0.75 m), for
