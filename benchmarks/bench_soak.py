@@ -141,7 +141,7 @@ def _scene(folder: Path) -> tuple[Path, list[tuple[str, bytes]]]:
     """The environment file and two tubes (id, payload) of the box-to-platform scene."""
     from learner.construction import learn_pft
     from learner.io.environment_file import write_environment
-    from learner.tube import tube_to_json
+    from learner.io.tube_file import tube_to_json
     from pft.sim import box_task
 
     env = box_task.random_environment(np.random.default_rng(5))

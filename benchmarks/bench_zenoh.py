@@ -14,11 +14,12 @@ router session in this one):
    that holds position and solves nothing), so the difference is the controller. Halfway
    through, a second tube of the same scene (another demonstration set) is put: the daemon
    switches to it at run time (parsed and checked on its tube worker, then handed to the
-   controller as :class:`executor.controller.TubeData`), and the time from that put to the
+   controller as :class:`executor.tube.TubeData`), and the time from that put to the
    first status naming the new tube is reported.
 3. **Tube delivery.** A 200-step 3D tube (``learner.construction.make_pft(..., length=200)``) put
    from this process; another process receives it, validates it
-   (:func:`learner.tube.tube_from_json`, schema and content) and puts a 16-byte acknowledgement.
+   (:func:`learner.io.tube_file.tube_from_json`, schema and content) and puts a 16-byte
+   acknowledgement.
    Reported: put to acknowledgement, and the same echo with a 16-byte payload instead of the tube
    (the bus alone).
 4. **Control rate held.** The real system for one minute: the simulated ATHLETE in real time at
@@ -45,7 +46,7 @@ import numpy as np
 import zenoh
 
 from benchmarks.common import print_table, summary_ms, time_calls, write_json
-from executor.controller import TubeData
+from executor.tube import TubeData
 from executor.state import Command, RobotState, Status
 from learner.tube import Tube
 from pft import bus, codec
@@ -174,7 +175,7 @@ def _stop(procs: Sequence[subprocess.Popen[bytes]]) -> None:
 def _scene(n_steps: int | None = None, seed: int = 1) -> tuple[Any, Any, bytes]:
     """(environment, tube, tube bytes) of the box-to-platform task, demonstrations ``seed``."""
     from learner.construction import learn_pft
-    from learner.tube import tube_to_json
+    from learner.io.tube_file import tube_to_json
     from pft.sim import box_task
 
     demos = box_task.generate(5, seed)
@@ -328,7 +329,7 @@ def _round_trip(
 _ECHO = """
 import sys, threading, collections
 from pft import bus
-from learner.tube import tube_from_json
+from learner.io.tube_file import tube_from_json
 inbox = collections.deque()
 wake = threading.Event()
 def on(sample):

@@ -25,7 +25,7 @@
    average of the demonstration's samples matched to ``n`` (every step is matched at least
    once), which gives exactly ``N`` values.
 6. *Covariance* (lines 12-13): the unbiased sample covariance across the demonstrations at each
-   step, then :func:`learner.tube.regularize_covariances` lifts eigenvalues below
+   step, then :func:`learner.covariance.regularize_covariances` lifts eigenvalues below
    ``(floor_ratio * L)^2`` -- ``L`` the scene scale of :func:`learner.motion_vars.scene_scale`,
    default ``floor_ratio`` 0.02 -- so steps where every normalised demonstration passes through
    the same target (the key points) stay SPD with a width that scales with the data. 0.02 is
@@ -56,6 +56,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from learner.covariance import regularize_covariances
 from learner.demonstration import EFFECTOR, Demonstration, Environment
 from learner.dtw import dtw, dtw_weighted_mean
 from learner.errors import LearnerError, TubeConstructionError
@@ -75,7 +76,7 @@ from learner.similar import (
     key_targets,
     similar_initial_condition_demos,
 )
-from learner.tube import Tube, regularize_covariances, utc_now_iso
+from learner.tube import Tube, utc_now_iso
 
 __all__ = [
     "DEFAULT_DEGENERATE_RATIO",

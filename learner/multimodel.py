@@ -52,6 +52,7 @@ from scipy.cluster.hierarchy import fcluster, linkage
 from scipy.spatial.distance import squareform
 
 from learner.construction import DEFAULT_FLOOR_RATIO, PftBuild, build_pft
+from learner.covariance import regularize_covariances
 from learner.demonstration import Demonstration, Environment
 from learner.dtw import dtw
 from learner.errors import LearnerError, TubeConstructionError
@@ -63,7 +64,7 @@ from learner.similar import (
     initial_condition_distances,
     key_targets,
 )
-from learner.tube import Tube, regularize_covariances
+from learner.tube import Tube
 
 __all__ = [
     "DEFAULT_GAP_RATIO",

@@ -1,19 +1,13 @@
-"""The tube: a probabilistic flow tube as data, and its JSON format ``pft.tube/1``.
+"""The tube: a probabilistic flow tube as data.
 
 A tube is what the learner hands to the executor: at each of ``N`` steps ``dt`` seconds apart,
 the Gaussian ``N(mean[k], covariance[k])`` of the effector position, whether the effector
 holds an object, the key steps (first, last and every change of contact), the motion variables
 it was made from and the environment it was made for.
 
-The JSON format is described by ``learner/io/schemas/tube.schema.json`` (JSON Schema draft
-2020-12). :func:`tube_from_json` parses, validates against the schema and then checks what the
-schema cannot express (shapes across fields, finiteness, symmetric positive definite
-covariances, key steps), naming the JSON path or step index of the first defect. The same
-bytes are a file (:func:`write_tube`, :func:`read_tube`) and the Zenoh payload of
-``pft/<robot>/tube``.
-
 A :class:`Tube` is checked when it is made, holds read-only copies of its arrays, and so is
-valid for its whole life; :meth:`Tube.id` is a short hash of its content.
+valid for its whole life; :meth:`Tube.id` is a short hash of its content. Its JSON format,
+``pft.tube/1``, is :mod:`learner.io.tube_file`.
 """
 
 from __future__ import annotations
@@ -22,39 +16,19 @@ import copy
 import functools
 import hashlib
 import json
-import math
 import re
-from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import UTC, datetime
-from importlib import resources
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from learner.covariance import SYMMETRY_RTOL, check_covariances
 from learner.demonstration import Environment, FloatArray
-from learner.errors import EnvironmentFileError, LearnerError, TubeError
-from learner.io.atomic import atomic_write
+from learner.errors import EnvironmentFileError, TubeError
 from learner.io.environment_file import environment_from_obj, environment_to_obj
-from learner.io.safe_json import clip_repr, finite_float, float_array, load_json
-
-SCHEMA = "pft.tube/1"
-"""The value of the ``schema`` member of every tube this module writes and reads."""
-
-DEFAULT_MAX_BYTES = 64 * 1024 * 1024
-"""Largest tube payload accepted by default [bytes]: 64 MiB, about 250 000 steps of a 3-D tube
-(a step of full-precision floats takes about 265 bytes of JSON)."""
-
-SYMMETRY_RTOL = 1e-9
-"""Relative tolerance of the symmetry check: ``max|C - C^T| <= SYMMETRY_RTOL * max|C|``."""
-
-MIN_EIGENVALUE_RATIO = 1e-12
-"""Conditioning floor of a tube covariance: its smallest eigenvalue must be > 0 and more than
-``MIN_EIGENVALUE_RATIO`` times its largest (condition number below 10^12). A Cholesky
-factorisation alone is not enough: it succeeds on the singular ``[[2, 2], [2, 2]]``
-(eigenvalues 0 and 4) through rounding, and the executor inverts these matrices."""
+from learner.io.safe_json import clip_repr, finite_float, float_array
 
 UNIT_QUATERNION_TOL = 1e-6
 """Largest accepted ``| |q| - 1 |`` of the quaternions of an orientation tube."""
@@ -66,108 +40,11 @@ _ORIENTATION_SHAPES = {"yaw": (1, 1), "quaternion": (4, 3)}  # kind -> (mean siz
 _CREATED = re.compile(
     r"[0-9]{4}-[0-9]{2}-[0-9]{2}T[0-9]{2}:[0-9]{2}:[0-9]{2}(\.[0-9]{1,6})?(Z|\+00:00)"
 )
-_MAX_MESSAGE = 240
 
 
 def utc_now_iso() -> str:
     """The current time as ISO 8601 UTC with milliseconds, e.g. ``2025-01-31T12:00:00.000Z``."""
     return datetime.now(UTC).isoformat(timespec="milliseconds").replace("+00:00", "Z")
-
-
-# --------------------------------------------------------------------------------------------
-# covariance helpers
-
-
-def regularize_covariances(cov: FloatArray, floor: float) -> FloatArray:
-    """Make covariances symmetric with every eigenvalue at least ``floor``.
-
-    Each matrix is symmetrised, ``(C + C^T) / 2``; where its smallest eigenvalue is below
-    ``floor`` it is rebuilt from its eigendecomposition with the eigenvalues below ``floor``
-    raised to ``floor`` (eigenvectors kept). Matrices already at or above the floor are only
-    symmetrised. The tube maker uses this so that the covariance of steps where every
-    demonstration agrees (e.g. the common end point of LASA shapes) is a small ball instead
-    of a singular matrix, which a tube must not hold.
-
-    Args:
-        cov: covariances, shape (N, d, d) or (d, d) [m^2]; not modified.
-        floor: smallest eigenvalue to keep [m^2], finite and > 0.
-
-    Returns:
-        A new array of the shape of ``cov``, symmetric positive definite.
-
-    Raises:
-        TubeError: ``floor`` is not a positive finite number, or ``cov`` is not square or
-            holds non-finite values.
-    """
-    if not (isinstance(floor, int | float) and math.isfinite(floor) and floor > 0):
-        raise TubeError(f"regularize_covariances: floor must be a finite number > 0, got {floor}")
-    c = np.asarray(cov, dtype=np.float64)
-    if c.ndim not in (2, 3) or c.shape[-1] != c.shape[-2]:
-        raise TubeError(
-            f"regularize_covariances: cov has shape {c.shape}, expected (N, d, d) or (d, d)"
-        )
-    if not np.all(np.isfinite(c)):
-        raise TubeError("regularize_covariances: cov holds non-finite values")
-    batch = c.reshape((-1, *c.shape[-2:]))
-    sym = 0.5 * (batch + np.swapaxes(batch, -1, -2))
-    w, v = np.linalg.eigh(sym)
-    low = w[:, 0] < floor
-    if np.any(low):
-        lifted = np.maximum(w[low], floor)
-        rebuilt = (v[low] * lifted[:, None, :]) @ np.swapaxes(v[low], -1, -2)
-        sym[low] = 0.5 * (rebuilt + np.swapaxes(rebuilt, -1, -2))
-    return sym.reshape(c.shape)
-
-
-def check_covariances(cov: NDArray[np.float64], name: str) -> None:
-    """Check a stack of covariances: finite, symmetric, positive definite and well conditioned.
-
-    A matrix passes when it is finite, ``max|C - C^T| <= SYMMETRY_RTOL * max|C|``, and its
-    eigenvalues ``w_min <= ... <= w_max`` (of its lower triangle) satisfy ``w_min > 0`` and
-    ``w_min > MIN_EIGENVALUE_RATIO * w_max``.
-
-    Args:
-        cov: covariances, shape (N, k, k).
-        name: the field's name in messages, e.g. ``"covariance"``.
-
-    Raises:
-        TubeError: naming ``name[step]`` and what is wrong, e.g.
-            ``covariance[17] is not positive definite (eigenvalues [...])`` or
-            ``covariance[3] is nearly singular: ...``.
-    """
-    finite = np.isfinite(cov).all(axis=(1, 2))
-    if not finite.all():
-        k = int(np.flatnonzero(~finite)[0])
-        raise TubeError(f"{name}[{k}] holds non-finite values {clip_repr(cov[k].tolist())}")
-    with np.errstate(over="ignore"):  # 1e308 - (-1e308) is inf: asymmetric, as it should be
-        asym = np.abs(cov - np.swapaxes(cov, 1, 2)).max(axis=(1, 2), initial=0.0)
-    scale = np.abs(cov).max(axis=(1, 2), initial=0.0)
-    bad = np.flatnonzero(asym > SYMMETRY_RTOL * scale)
-    if bad.size:
-        k = int(bad[0])
-        raise TubeError(
-            f"{name}[{k}] is not symmetric: max |C - C^T| = {asym[k]:.3g} exceeds "
-            f"{SYMMETRY_RTOL:g} x max |C| = {scale[k]:.3g}"
-        )
-    if cov.shape[0] == 0 or cov.shape[-1] == 0:
-        return
-    # ascending, shape (N, k); from the lower triangle (symmetric to SYMMETRY_RTOL, checked above)
-    eig = np.linalg.eigvalsh(cov)
-    low, high = eig[:, 0], eig[:, -1]
-    indefinite = np.flatnonzero(~(low > 0.0))
-    if indefinite.size:
-        k = int(indefinite[0])
-        raise TubeError(
-            f"{name}[{k}] is not positive definite (eigenvalues "
-            f"{np.array2string(eig[k], precision=6, separator=', ')})"
-        )
-    singular = np.flatnonzero(~(low > MIN_EIGENVALUE_RATIO * high))
-    if singular.size:
-        k = int(singular[0])
-        raise TubeError(
-            f"{name}[{k}] is nearly singular: its smallest eigenvalue {low[k]:.3g} is not above "
-            f"{MIN_EIGENVALUE_RATIO:g} x its largest {high[k]:.3g}"
-        )
 
 
 # --------------------------------------------------------------------------------------------
@@ -365,6 +242,8 @@ class Tube:
         Everything but ``created`` is hashed, so the same tube learned twice has the same id
         and any change of content (a number, a label, the environment) gives another one.
         """
+        from learner.io.tube_file import tube_to_obj  # the format module imports this one
+
         obj = tube_to_obj(self)
         del obj["created"]
         canonical = json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False)
@@ -373,6 +252,8 @@ class Tube:
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Tube):
             return NotImplemented
+        from learner.io.tube_file import tube_to_obj  # the format module imports this one
+
         return tube_to_obj(self) == tube_to_obj(other)
 
     def __hash__(self) -> int:
@@ -491,296 +372,10 @@ def _check_orientation(ori: Any, n: int) -> None:
     ori["covariance"] = cov.tolist()
 
 
-# --------------------------------------------------------------------------------------------
-# JSON
-
-
-def tube_to_obj(tube: Tube) -> dict[str, Any]:
-    """The JSON value of a tube (a new dict; members in the order they are written)."""
-    obj: dict[str, Any] = {
-        "schema": SCHEMA,
-        "label": tube.label,
-        "dt": tube.dt,
-        "dimension": tube.dim,
-        "frame": tube.frame,
-        "n_demonstrations": tube.n_demonstrations,
-        "created": tube.created,
-        "key_steps": list(tube.key_steps),
-        "variables": copy.deepcopy(tube.variables),
-        "environment": environment_to_obj(tube.environment),
-    }
-    if tube.orientation is not None:
-        obj["orientation"] = copy.deepcopy(tube.orientation)
-    obj["contact"] = tube.contact.astype(int).tolist()
-    obj["mean"] = tube.mean.tolist()
-    obj["covariance"] = tube.covariance.tolist()
-    return obj
-
-
-def tube_to_json(tube: Tube) -> bytes:
-    """Serialise a tube as ``pft.tube/1`` JSON (UTF-8).
-
-    One member per line, one step (or variable) per line inside ``mean``, ``covariance`` and
-    ``variables``, floats in ``repr`` precision: :func:`tube_from_json` gives back the same
-    numbers exactly, and the text diffs well. The output is validated against the schema.
-
-    Returns:
-        The bytes of the file / Zenoh payload, ending with a newline.
-    """
-    obj = tube_to_obj(tube)
-    _schema_error(obj, "tube_to_json")  # a bug here, never the caller's: the Tube is valid
-    # Numeric arrays are encoded in one call each, then split into one step per line at the
-    # separators between steps ("], [" between rows of mean, "]], [[" between matrices);
-    # brackets never occur inside numbers, so the split is exact.
-    splits = {"mean": ("], [", "],\n    ["), "covariance": ("]], [[", "]],\n    [[")}
-    parts = []
-    for key, value in obj.items():
-        if key in splits and value:
-            sep, line_break = splits[key]
-            body = json.dumps(value, allow_nan=False)[1:-1].replace(sep, line_break)
-            text = f"[\n    {body}\n  ]"
-        elif key == "variables" and value:
-            rows = ",\n".join("    " + json.dumps(v, allow_nan=False) for v in value)
-            text = f"[\n{rows}\n  ]"
-        else:
-            text = json.dumps(value, allow_nan=False)
-        parts.append(f"  {json.dumps(key)}: {text}")
-    return ("{\n" + ",\n".join(parts) + "\n}\n").encode("utf-8")
-
-
-@functools.cache
-def tube_schema() -> dict[str, Any]:
-    """The JSON Schema of ``pft.tube/1`` (``learner/io/schemas/tube.schema.json``), parsed once.
-
-    The returned dict is shared: do not modify it.
-    """
-    text = resources.files("learner.io").joinpath("schemas", "tube.schema.json").read_text("utf-8")
-    schema: dict[str, Any] = json.loads(text)
-    return schema
-
-
-_Predicate = Callable[[Any], bool]
-_COMPILED: dict[int, tuple[object, _Predicate | None]] = {}
-
-
-def _compile(schema: object) -> _Predicate | None:
-    """A fast, sound test for the plain numeric-array subschemas of the tube schema.
-
-    Handles only schemas made of ``type`` ("number", "integer" or "array"), ``minItems``,
-    ``maxItems``, ``items`` (recursively), ``enum`` of integers, and ``description``; returns
-    None for anything else. The predicate is sound one way: True means the JSON Schema
-    semantics accept the instance; False only means "ask the real validator", which then
-    reports the error. Exact ``int``/``float`` types are required (``bool`` is not a number).
-    """
-    if not isinstance(schema, dict) or not set(schema) <= {
-        "type",
-        "minItems",
-        "maxItems",
-        "items",
-        "enum",
-        "description",
-    }:
-        return None
-    kind = schema.get("type")
-    if "enum" in schema:
-        values = schema["enum"]
-        if kind is not None or "items" in schema or not all(type(v) is int for v in values):
-            return None
-        allowed = frozenset(values)
-        return lambda x: type(x) is int and x in allowed
-    if kind == "number":
-        return lambda x: type(x) is float or type(x) is int
-    if kind == "integer":
-        return lambda x: type(x) is int
-    if kind != "array":
-        return None
-    lo = schema.get("minItems", 0)
-    hi = schema.get("maxItems", math.inf)
-    inner = _compile(schema["items"]) if "items" in schema else (lambda x: True)
-    if inner is None:
-        return None
-    check = inner
-    return lambda x: type(x) is list and lo <= len(x) <= hi and all(map(check, x))
-
-
-def _compiled(schema: object) -> _Predicate | None:
-    """:func:`_compile` of ``schema``, cached by identity (the cache keeps ``schema`` alive)."""
-    entry = _COMPILED.get(id(schema))
-    if entry is None:
-        entry = (schema, _compile(schema))
-        _COMPILED[id(schema)] = entry
-    return entry[1]
-
-
-@functools.cache
-def _validator() -> Any:
-    """The schema validator, built (and the schema itself checked) on first use.
-
-    It is the draft 2020-12 validator with a fast path for the ``items`` of the big numeric
-    arrays (mean, covariance, contact): those are checked by a compiled predicate (about 60
-    times faster than the standard keyword on a 1000-step 3-D tube), and only when it fails
-    does the standard keyword run, to name the offending item.
-    """
-    from jsonschema import Draft202012Validator, validators
-
-    standard_items = Draft202012Validator.VALIDATORS["items"]
-
-    def items(validator: Any, items: Any, instance: Any, schema: dict[str, Any]) -> Any:
-        if type(instance) is list and "prefixItems" not in schema:
-            predicate = _compiled(items)
-            if predicate is not None and all(map(predicate, instance)):
-                return
-        yield from standard_items(validator, items, instance, schema)
-
-    schema = tube_schema()
-    Draft202012Validator.check_schema(schema)
-    return validators.extend(Draft202012Validator, {"items": items})(schema)
-
-
-def _schema_error(obj: object, source: str) -> None:
-    """Raise TubeError for the most relevant schema violation of ``obj``, if any."""
-    from jsonschema.exceptions import best_match
-
-    try:
-        error = best_match(_validator().iter_errors(obj))
-    except RecursionError as exc:
-        raise TubeError(f"{source}: JSON nested too deeply to validate") from exc
-    if error is None:
-        return
-    message = error.message
-    if len(message) > _MAX_MESSAGE:
-        message = message[:_MAX_MESSAGE] + " ..."
-    raise TubeError(f"{source}: {error.json_path}: {message}")
-
-
-def _check_rows(obj: dict[str, Any], source: str) -> None:
-    """Per-step shape checks that name the step (the schema allows 2- or 3-long rows)."""
-    d = obj["dimension"]
-    n = len(obj["mean"])
-    for k, row in enumerate(obj["mean"]):
-        if len(row) != d:
-            raise TubeError(f"{source}: mean[{k}] has {len(row)} values, expected dimension {d}")
-    if len(obj["covariance"]) != n:
-        raise TubeError(f"{source}: covariance has {len(obj['covariance'])} steps but mean has {n}")
-    for k, mat in enumerate(obj["covariance"]):
-        if len(mat) != d or any(len(r) != d for r in mat):
-            cols = "x".join(str(len(r)) for r in mat)
-            raise TubeError(
-                f"{source}: covariance[{k}] has rows of {cols} values, expected {d} x {d}"
-            )
-    if len(obj["contact"]) != n:
-        raise TubeError(f"{source}: contact has {len(obj['contact'])} steps but mean has {n}")
-
-
-def tube_from_obj(obj: object, source: str = "<tube>") -> Tube:
-    """Build a tube from a parsed JSON value: schema, then shapes and numbers.
-
-    Args:
-        obj: the value parsed from ``pft.tube/1`` JSON.
-        source: names the input in messages.
-
-    Returns:
-        The tube.
-
-    Raises:
-        TubeError: naming ``source`` and the JSON path or step at fault.
-    """
-    if not isinstance(obj, dict):
-        raise TubeError(f"{source}: a tube must be a JSON object, got {type(obj).__name__}")
-    if "schema" not in obj:
-        raise TubeError(f"{source}: not a pft tube: no 'schema' member (expected {SCHEMA!r})")
-    if obj["schema"] != SCHEMA:
-        raise TubeError(
-            f"{source}: unknown tube schema {clip_repr(obj['schema'])}; this reader understands "
-            f"{SCHEMA!r}"
-        )
-    _schema_error(obj, source)
-    _check_rows(obj, source)
-    try:
-        environment = environment_from_obj(obj["environment"], "environment", allow_empty=True)
-        return Tube(
-            label=obj["label"],
-            dt=obj["dt"],
-            frame=obj["frame"],
-            mean=float_array(obj["mean"], "mean", TubeError),
-            covariance=float_array(obj["covariance"], "covariance", TubeError),
-            contact=np.array(obj["contact"], dtype=np.int8),
-            key_steps=obj["key_steps"],
-            variables=obj["variables"],
-            environment=environment,
-            n_demonstrations=obj["n_demonstrations"],
-            created=obj["created"],
-            orientation=obj.get("orientation"),
-        )
-    except LearnerError as exc:
-        raise TubeError(f"{source}: {exc}") from exc
-
-
-def tube_from_json(
-    data: bytes | str, source: str = "<tube>", *, max_bytes: int = DEFAULT_MAX_BYTES
-) -> Tube:
-    """Parse and check ``pft.tube/1`` JSON (a file's content or a Zenoh payload).
-
-    Args:
-        data: UTF-8 JSON bytes or text.
-        source: names the input in messages (a path, a Zenoh key).
-        max_bytes: payloads larger than this are rejected before parsing [bytes].
-
-    Returns:
-        The tube.
-
-    Raises:
-        TubeError: too large, not UTF-8, not JSON (line, column), nested too deeply,
-            duplicate keys, a lone surrogate escape, an unknown schema version, a schema
-            violation (JSON path), inconsistent shapes, non-finite numbers (NaN, Infinity,
-            ``1e400``, an integer beyond a double), a covariance that is not symmetric,
-            positive definite and well conditioned (step index, see
-            :func:`check_covariances`), bad key steps, dt <= 0.
-    """
-    # NaN and Infinity literals parse here so that the checks name the step at fault.
-    obj = load_json(data, source, max_bytes=max_bytes, error=TubeError, allow_nan=True)
-    return tube_from_obj(obj, source)
-
-
-def write_tube(path: str | Path, tube: Tube) -> None:
-    """Write a tube file atomically (:func:`learner.io.atomic.atomic_write`; parents created)."""
-    atomic_write(path, tube_to_json(tube))
-
-
-def read_tube(path: str | Path, *, max_bytes: int = DEFAULT_MAX_BYTES) -> Tube:
-    """Read and check a tube file.
-
-    Args:
-        path: the file.
-        max_bytes: larger files are rejected without being read [bytes].
-
-    Raises:
-        TubeError: the file cannot be read or is not a valid tube (message starts with path).
-    """
-    p = Path(path)
-    try:
-        size = p.stat().st_size
-        if size > max_bytes:
-            raise TubeError(f"{path}: {size} bytes is more than the limit of {max_bytes} bytes")
-        data = p.read_bytes()
-    except OSError as exc:
-        raise TubeError(f"{path}: cannot read the file: {exc.strerror or exc}") from exc
-    return tube_from_json(data, str(path), max_bytes=max_bytes)
-
-
 __all__ = [
-    "DEFAULT_MAX_BYTES",
-    "MIN_EIGENVALUE_RATIO",
-    "SCHEMA",
+    "UNIT_QUATERNION_TOL",
+    "VARIABLE_KINDS",
+    "VARIABLE_QUANTITIES",
     "Tube",
-    "check_covariances",
-    "read_tube",
-    "regularize_covariances",
-    "tube_from_json",
-    "tube_from_obj",
-    "tube_schema",
-    "tube_to_json",
-    "tube_to_obj",
     "utc_now_iso",
-    "write_tube",
 ]

@@ -578,7 +578,7 @@ def _report(
     boundary = math.sqrt(float(chi2.ppf(0.95, 3)))
     tube_info = None
     if record.tubes:
-        from learner.tube import tube_from_json
+        from learner.io.tube_file import tube_from_json
 
         tube = tube_from_json(record.tubes[-1], "pft tube")
         tube_info = {
@@ -700,7 +700,7 @@ def _figures(settings: DemoSettings, record: _Record, push: _Push, report: dict[
     fig = plt.figure(figsize=(8, 7))
     ax = fig.add_subplot(projection="3d")
     if record.tubes:
-        from learner.tube import tube_from_json
+        from learner.io.tube_file import tube_from_json
 
         tube = tube_from_json(record.tubes[-1], "pft tube")
         mu = tube.mean

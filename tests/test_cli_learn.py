@@ -7,7 +7,7 @@ from learner.demonstration import Demonstration
 from learner.demonstrators import sim2d
 from learner.io.demo_files import write_demonstration
 from learner.io.environment_file import write_environment
-from learner.tube import read_tube
+from learner.io.tube_file import read_tube
 from pft.cli import main
 
 

@@ -11,7 +11,7 @@ from learner.similar import (
     initial_condition_distances,
     similar_initial_condition_demos,
 )
-from learner.tube import read_tube, write_tube
+from learner.io.tube_file import read_tube, write_tube
 
 
 @pytest.fixture(scope="module")

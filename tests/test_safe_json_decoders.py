@@ -15,17 +15,13 @@ import pytest
 import scipy.io
 
 from executor.state import Status
+from learner.covariance import MIN_EIGENVALUE_RATIO, check_covariances
 from learner.errors import DatasetError, DemonstrationError, EnvironmentFileError, TubeError
 from learner.io.demo_files import normalize_quaternions, read_demonstration
 from learner.io.environment_file import environment_from_json
 from learner.io.lasa import read_lasa
-from learner.tube import (
-    MIN_EIGENVALUE_RATIO,
-    Tube,
-    check_covariances,
-    tube_from_json,
-    tube_to_obj,
-)
+from learner.io.tube_file import tube_from_json, tube_to_obj
+from learner.tube import Tube
 from pft import codec
 from pft.sim import disturbance as dist
 

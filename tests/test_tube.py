@@ -5,21 +5,20 @@ import pytest
 from jsonschema import Draft202012Validator
 from jsonschema.exceptions import best_match
 
+from learner.covariance import regularize_covariances
 from learner.demonstration import Environment
 from learner.errors import TubeError
-from learner.tube import (
+from learner.io.tube_file import (
     SCHEMA,
-    Tube,
     read_tube,
-    regularize_covariances,
     tube_from_json,
     tube_from_obj,
     tube_schema,
     tube_to_json,
     tube_to_obj,
-    utc_now_iso,
     write_tube,
 )
+from learner.tube import Tube, utc_now_iso
 
 CREATED = "2025-01-31T12:00:00.000Z"
 
@@ -451,7 +450,7 @@ def test_other_payload_errors():
 
 
 def test_fast_validator_agrees_with_the_standard_one():
-    from learner.tube import _validator
+    from learner.io.tube_file import _validator
 
     standard = Draft202012Validator(tube_schema())
     fast = _validator()

@@ -19,9 +19,9 @@ from learner.construction import DEFAULT_FLOOR_RATIO, make_pft
 from learner.errors import LearnerError, TubeConstructionError
 from learner.io.demo_files import read_demo_set
 from learner.io.environment_file import read_environment
+from learner.io.tube_file import write_tube
 from learner.motion_vars import DEFAULT_RELEVANCE, identify_motion_variables, scene_scale
 from learner.multimodel import make_multi_pft, nearest_group, split_patterns
-from learner.tube import write_tube
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

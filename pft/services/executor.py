@@ -6,7 +6,7 @@ nothing blocks inside Zenoh):
 - ``pft/<robot>/tube``: a new tube replaces the current one without a jump: the executor
   continues from the point of the new tube nearest to the tool
   (:meth:`executor.controller.Executor.set_tube`). A tube that fails validation (the JSON
-  schema and content checks of :func:`learner.tube.tube_from_json`, or the executor's own
+  schema and content checks of :func:`learner.io.tube_file.tube_from_json`, or the executor's own
   checks: dimension, shapes) is *rejected*: the reason goes on the status (``last_error`` and
   ``extra.tube_rejected``) and the current tube goes on. At start the daemon also queries the
   key once, so it gets the tube even when it starts after the learner published it.
@@ -270,7 +270,7 @@ class DaemonCore:
     def prepare_tube(self, payload: bytes, source: str) -> tuple[Any, Any, Exception | None]:
         """Parse and check a tube payload, in any thread: (tube, checked data, error)."""
         from executor.controller import check_tube
-        from learner.tube import tube_from_json
+        from learner.io.tube_file import tube_from_json
 
         try:
             bus.check_payload_size("tube", len(payload))

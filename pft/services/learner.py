@@ -13,7 +13,7 @@ environment, it makes the tube of the chosen motion (Algorithm 3) and puts it on
   (the current one is not changed). Parameter ``label=NAME`` picks another motion label of the
   demonstration sets. Errors (no tube yet, unknown label, bad environment) are error replies.
 
-Payload bytes are those of :func:`learner.tube.tube_to_json`, encoding
+Payload bytes are those of :func:`learner.io.tube_file.tube_to_json`, encoding
 ``application/json;pft.tube/1``. The service declares the liveliness token
 ``pft/alive/<robot>/learner`` once its first tube is published, so "alive" means "serving".
 Subscriber and queryable callbacks only hand data to the service loop; nothing is computed
@@ -39,8 +39,9 @@ import zenoh
 from learner.demonstration import Demonstration, Environment
 from learner.errors import LearnerError
 from learner.io.environment_file import environment_from_json, read_environment
+from learner.io.tube_file import tube_to_json
 from learner.motion_vars import MotionVariable
-from learner.tube import Tube, tube_to_json
+from learner.tube import Tube
 from pft import bus
 from pft.errors import PftError
 

@@ -46,8 +46,9 @@ from learner.io.demo_files import read_demonstration
 from learner.io.environment_file import DEFAULT_MAX_BYTES as ENVIRONMENT_CAP
 from learner.io.environment_file import environment_from_json
 from learner.io.lasa import read_lasa
-from learner.tube import DEFAULT_MAX_BYTES as TUBE_CAP
-from learner.tube import Tube, tube_from_json, tube_to_json, tube_to_obj
+from learner.io.tube_file import DEFAULT_MAX_BYTES as TUBE_CAP
+from learner.io.tube_file import tube_from_json, tube_to_json, tube_to_obj
+from learner.tube import Tube
 
 T = TypeVar("T")
 

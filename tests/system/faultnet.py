@@ -221,7 +221,7 @@ def write_scene(root: Path, seed: int = 1, env_seed: int = 5) -> Scene:
     """Five demonstrations (seed ``seed``), a scene within reach, and their tube, in ``root``."""
     from learner.construction import learn_pft
     from learner.io.environment_file import write_environment
-    from learner.tube import tube_to_json
+    from learner.io.tube_file import tube_to_json
     from pft.sim import box_task
 
     root.mkdir(parents=True, exist_ok=True)
@@ -799,13 +799,14 @@ def run_faulty_daemon(args: argparse.Namespace) -> int:
     from executor.config import ExecutorConfig
     from executor.controller import Executor
     from pft.services.executor import DaemonSettings, run_daemon
+    from pft.tubes import tube_spec
 
     logging.basicConfig(level="INFO", format="%(asctime)s %(name)s %(levelname)s %(message)s")
     config = ExecutorConfig(dt=DT)
     made: list[FaultyController] = []
 
     def factory(robot: Any, tube: Any) -> FaultyController:
-        made.append(FaultyController(Executor(robot, tube, config), args.fault))
+        made.append(FaultyController(Executor(robot, tube_spec(tube), config), args.fault))
         return made[-1]
 
     flag = bus.StopFlag().install()

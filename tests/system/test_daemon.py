@@ -9,7 +9,7 @@ import pytest
 
 import robot_models
 from learner.construction import learn_pft
-from learner.tube import tube_to_json
+from learner.io.tube_file import tube_to_json
 from pft import codec
 from pft.sim import box_task
 from pft.sim.plant import Plant

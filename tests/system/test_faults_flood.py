@@ -21,7 +21,7 @@ import pytest
 
 import robot_models
 from learner.construction import learn_pft
-from learner.tube import tube_to_json
+from learner.io.tube_file import tube_to_json
 from pft.sim import box_task
 
 RATE = 1000.0

@@ -8,7 +8,7 @@ import pytest
 from processes import Samples
 
 from learner.io.environment_file import environment_to_json, write_environment
-from learner.tube import tube_from_json
+from learner.io.tube_file import tube_from_json
 from pft import bus
 from pft.sim import box_task
 

@@ -128,7 +128,7 @@ def stop_cleanly(lab, names):
 PROBE = """
 import sys, time
 from pft import bus
-from learner.tube import tube_from_json
+from learner.io.tube_file import tube_from_json
 opts = bus.BusOptions(config_file=sys.argv[1], connect=(sys.argv[2],), connect_timeout=20)
 with bus.open_session(opts) as s:
     missing = bus.wait_alive(s, 'athlete', ['learner', 'router'], timeout=40)
