@@ -5,89 +5,23 @@ platform", demonstrated five times through TRACK (a 1/8-scale passive replica of
 the box and platform placed differently each time. This module draws such scenes within reach of
 the robot and scripts a human operator who demonstrates the task in them.
 
-**Frame and points.** Positions are in the robot's world frame [m], z up, the ground at z = 0
-(for ATHLETE: under the chassis centre in the ``manipulate`` configuration; for the panda: the
-table its base stands on). The scene has two points of interest: ``box``, the box's grasp point
-at its top centre (the box stands on the ground, so its z is the box height), and ``platform``,
-the platform's top centre (z is the platform height). The effector at release is where the box's
-top is once the box stands on the platform: ``platform + (0, 0, box_height)``.
+Positions are in the robot's world frame [m], z up, the ground at z = 0. The scene has two points
+of interest: ``box``, the box's grasp point at its top centre (its z is the box height), and
+``platform``, the platform's top centre; the effector at release is at
+``platform + (0, 0, box_height)``.
 
-**Placement** (:func:`random_environment`). The box and the platform are drawn uniformly in a
-sector in front of the tool limb (the limb between the base and the tool frame): horizontal
-distance from the limb's first joint axis in :attr:`TaskScene.radial`, direction within
-:attr:`TaskScene.azimuth` of the limb's outward direction; their distance is in
-:attr:`TaskScene.separation` (which keeps the footprints apart), in any direction from each
-other, clear of the stance wheels and outside the chassis. A scene is kept only if the tool
-reaches the operator's nominal path through it (home, above the box, the grasp point, the
-carrying height above both, the place point, the retreat) by inverse kinematics of the tool limb
-alone, the chassis and stance legs held in the robot's manipulation configuration, with every
-joint at least :attr:`TaskScene.ik_margin` inside its limits and the tool within
-:data:`IK_TOLERANCE` of each point. The executor can also move the chassis, so its reach is
-larger: the scenes are conservative.
+- :func:`scene_for` and :func:`reach_for`: a robot's :class:`TaskScene` (sizes, placement sector,
+  operator speeds) and :class:`Reach` (inverse kinematics of the tool limb).
+- :func:`random_environment`: a scene the tool limb reaches along the operator's nominal path
+  (:func:`nominal_path`, :func:`in_reach`).
+- :func:`demonstrate`: one demonstration by the scripted teleoperator: reach above the box,
+  descend, grasp, lift over the platform's edge, carry, place, release, retreat, with human
+  strokes (:mod:`learner.demonstrators.strokes`).
+- :func:`generate` and :func:`write_set`: a set of demonstrations, deterministic per seed
+  (``numpy.random.default_rng([seed, SEED_SALT])``); :func:`peak_speed` measures one.
 
-**The teleoperator** (:func:`demonstrate`). A person steers the tool with TRACK: smooth, but
-human:
-
-1. start at the tool's rest position (the manipulation configuration) give or take 1 cm;
-2. a curved stroke (bowed sideways, lifted in the middle) to a point above the box;
-3. a slow descent to just above the grasp point, a hesitation (a dwell with tremor and a small
-   aiming correction), then the final centimetres to the grasp point (aiming error of
-   :attr:`TaskScene.grasp_sigma` per axis);
-4. the gripper closes (contact 1 from here) and the operator waits for it;
-5. a slow lift to the carrying height (the higher of the box and the place point plus
-   :attr:`TaskScene.clearance`: the box is lifted over the platform's edge);
-6. a bowed, lifted carrying stroke to above the place point, then a descent onto the platform;
-   the placement is imprecise: :attr:`TaskScene.place_sigma` per horizontal axis;
-7. a settle, the release (contact 0 from here), a short retreat straight up.
-
-Every stroke follows a minimum-jerk progress profile with a random monotone time warp (uneven
-speed); its duration is a reaction time plus its length over a speed drawn around
-:attr:`TaskScene.speed`. An AR(1) hand tremor of :attr:`TaskScene.tremor` is added to the
-effector. Samples are :attr:`TaskScene.sample_period` apart with 10 % jitter.
-
-**Speeds.** ATHLETE's joints move at most 0.3 rad/s (pitch) and 0.5 rad/s (yaw, roll), and its
-tool is about 1.2 m from the hip, so the operator keeps to tool speeds around 0.1 m/s: a mean
-stroke speed (:attr:`TaskScene.speed`) of 0.07 m/s, whose minimum-jerk peak is 1.875 times that.
-Measured on 30 demonstrations (seed 0): mean speed while moving (above 0.03 m/s) 0.079 m/s, peak
-speed over 0.5 s 0.12-0.20 m/s, duration 52-68 s; following them with limb 1 alone (inverse
-kinematics at every sample) drives the fastest joint at 40-71 % of its velocity limit over 0.5 s
-(44-77 % between consecutive samples, tremor included), which leaves the executor room to
-correct and to recover. The panda's scene is the same task scaled to the arm (a 6 cm box, a
-12 cm platform) at 0.06 m/s: mean 0.068 m/s, peaks 0.10-0.15 m/s, 27-37 s, the fastest joint at
-10-18 % of its velocity limit over 0.5 s. :func:`peak_speed` measures a demonstration's peak
-speed.
-
-**Tube widths.** The platform may stand on any side of the box: the learner's 3D normalisation
-yaws each segment about the vertical before it tilts it
-(:func:`learner.rotations.segment_rotation`), so a lifted carry in one heading maps onto a
-lifted carry in any other. The placement rules alone decide the headings: for ATHLETE mostly
-across the limb (of 200 scenes, 153 carry within 30 degrees of +y or -y and 8 within 30 degrees
-of +-x, since the sector's radial depth, 0.70 m, is less than the least separation, 0.75 m), for
-the panda all round (4-32 of 200 in every 30-degree sector). The largest standard deviation of a
-tube (square root of the largest eigenvalue of any step's covariance), for tubes from 5
-demonstrations (seed 0) in 20 scenes (``random_environment(numpy.random.default_rng(0))``):
-
-========================================================  ================  ================
-normalisation, placement                                  ATHLETE [m]       panda [m]
-========================================================  ================  ================
-yaw and tilt, platform anywhere (this module)             0.09-0.14 (0.12)  0.03-0.06 (0.05)
-minimal rotation, platform anywhere                       0.18-0.55 (0.35)  0.08-0.22 (0.13)
-minimal rotation, platform within 40 degrees of +y (old)  0.09-0.14 (0.11)  0.05-0.07 (0.06)
-========================================================  ================  ================
-
-(ranges over the scenes, medians in brackets). The minimal rotation turns a carry about a nearly
-horizontal axis when the headings differ a lot, and normalised carries dip below the grasp (in
-the 8 scenes of ``tests/test_box_task.py`` by up to 0.48 m, into the ground). What width remains is
-the operator's, not the heading's: ATHLETE's widest direction is horizontal, across the carry,
-0.107-0.117 times the box-to-platform distance (the carrying stroke's sideways bow, standard
-deviation 0.1 of its length). The panda's is mostly vertical, 0.136-0.155 times that distance:
-the operator's carrying height is set by the box, the platform and the clearance, but the
-uniform scale that fits a demonstration's chord onto the new one scales its lift with the
-horizontal distance (in the widest of those scenes, 0.44 m apart, the normalised carries top out
-at 0.26-0.39 m, the operator's at 0.25-0.27 m).
-
-Everything is deterministic per seed: :func:`generate` draws from
-``numpy.random.default_rng([seed, SEED_SALT])``.
+Placement rules, the operator's script and speeds, and the tube widths they give:
+``docs/simulation.md``.
 """
 
 from __future__ import annotations

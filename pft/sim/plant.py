@@ -1,76 +1,22 @@
 """The simulated plant: joint servos with lag and saturation, a chassis carried by its legs, a box.
 
-The plant stands in for the robot in tests, the recovery harness and the Zenoh simulator. It
-takes the executor's :class:`~executor.state.Command` every control tick and integrates with a
-fixed internal step (:attr:`PlantConfig.substep`, 1 ms by default) for the tick's duration; the
-servo loop over the sub-steps is compiled with numba (cached on disk), so a 20 ms tick of the
-36-joint ATHLETE costs about 0.4 ms.
+The plant stands in for the robot in tests, the recovery harness and the Zenoh simulator.
+:meth:`Plant.step` takes the executor's :class:`~executor.state.Command` every control tick and
+integrates it with a fixed internal step (:attr:`PlantConfig.substep`) for the tick's duration;
+:attr:`Plant.state` is the measured :class:`~executor.state.RobotState` and :class:`PlantMetrics`
+what was measured on the way (limit excesses, wheel drift, the box's state).
 
-**Joint servo** (every joint ``i``, rates in rad/s). The actuator holds a velocity state
-``u_i``. The servo's velocity demand is the command's feed-forward velocity plus a proportional
-position term, saturated at the velocity limit::
+- **Joints**: every joint has a velocity servo with a first-order lag (``tau``) and rate
+  saturation at its acceleration limit, a proportional position term (``kp``), targets clipped to
+  the joint limits and no hard stops (any excess is visible in the metrics).
+- **Chassis** (a floating base): the stance wheels stay on their ground points; the chassis
+  moves so that the legs' joint rates keep them there, and what they cannot is the wheel drift.
+- **Pushes** (:mod:`pft.sim.disturbance`): a joint velocity impulse, a force on the tool through
+  a joint-space admittance, a chassis push absorbed by the stance legs.
+- **Box**: held while the gripper is closed near its grasp point; released near the platform it
+  rests on it, elsewhere it drops to the ground.
 
-    w_i = clip(v_target_i + kp * (clip(q_target_i, q_min_i, q_max_i) - q_i), +-v_max_i)
-
-and ``u_i`` follows ``w_i`` as a first-order lag of time constant ``tau``, with its rate of change
-saturated at the acceleration limit: over one sub-step ``h``,
-``u_i += clip((w_i - u_i) (1 - exp(-h / tau)), +-a_max_i h)``. Below the acceleration limit the
-response to a velocity step is exactly ``u(t) = w + (u(0) - w) exp(-t / tau)``. Position targets
-are clipped to the joint limits (a soft limit in the servo), so a command outside the limits can
-never drive a joint past them; the excess of each command is recorded
-(:attr:`PlantMetrics.max_command_excess`). The joint moves at ``dq_i/dt = clip(u_i + e_i,
-+-v_max_i)`` where ``e_i`` is the velocity that pushes add (below): the gearing cannot be
-back-driven faster than the joint's velocity limit. Positions integrate the sub-step's mean of
-``u`` (trapezoidal rule: exact while the acceleration saturates, within 1e-7 rad of the exact
-lag over 0.1 s); the measured joint velocity is the rate at the end of the sub-step. Joint
-positions are *not* clamped: the plant has no hard stops, so any limit excess is visible in
-:attr:`PlantMetrics.max_position_excess`.
-
-Defaults: ``tau = 0.05 s`` and ``kp = 1 / (4 tau) = 5 1/s``, which makes the position loop
-``tau q'' + q' = kp (q_target - q)`` critically damped (both poles at ``-1 / (2 tau)``). No time
-constant of ATHLETE's drives is published; 50 ms is an estimate for a geared electric drive
-under a velocity loop, and it is a parameter. Targets within about 0.05 rad of the joint are
-reached without overshoot; a step target much further away is approached at the velocity limit
-and braked at the acceleration limit behind the lag, and overshoots (measured on a pitch joint:
-4 mrad for a 0.1 rad step, 19 mrad for 0.3 rad). The executor's targets are one tick ahead of
-the joint, far inside that range.
-
-**Chassis** (floating base). The stance wheels (the robot's ``stance_frames``) are held on the
-ground points where they stood at :meth:`Plant.reset` (rigid contact, no slip). Every sub-step
-the chassis twist ``v_b`` (6, base frame, Pinocchio's free-flyer convention) is the least-squares
-solution of ``J_b v_b = -(J_j dq_j + g r / T)``, where ``J = [J_b | J_j]`` stacks the stance
-wheels' translational Jacobians (3 rows each, world axes), ``dq_j`` the joint rates and ``r``
-the wheels' offsets from their ground points (``g``: :attr:`PlantConfig.drift_gain`, 1 by
-default: what the chassis can correct is corrected within ``T``). The Jacobians and ``r`` are
-evaluated every ``T`` = :attr:`PlantConfig.kinematics_period` (10 ms) and held over the
-sub-steps in between; the joint servo runs every sub-step. Rates the legs can carry out
-rigidly are followed exactly; what they cannot (legs moving against each other) is left over as
-a residual, reported as the wheel drift: the largest distance of a stance wheel from its ground
-point (:attr:`PlantMetrics.wheel_drift`, :attr:`PlantMetrics.max_wheel_drift`). A fixed-base arm
-has no chassis and no stance wheels.
-
-**Pushes** (:mod:`pft.sim.disturbance`):
-
-- :class:`~pft.sim.disturbance.JointImpulse`: ``u_i += delta_v_i`` at once (then clipped at
-  ``v_max_i``); the servo brings the joint back at up to its acceleration limit.
-- :class:`~pft.sim.disturbance.ToolForce`: for its duration, the force ``F`` (world axes, N) on
-  the tool frame's origin adds ``e = K J_tool_j^T F`` (rad/s) to the joint rates, with the
-  joint-space admittance ``K = diag(admittance_scale * v_max_i / effort_i)`` [rad/s per N m]:
-  a joint torque equal to the joint's rated effort back-drives it at its velocity limit. Only
-  the joints between the base and the tool move (the stance legs carry the load rigidly).
-- :class:`~pft.sim.disturbance.ChassisPush`: for its duration, the chassis is pushed at the
-  twist ``V`` (world axes): the stance legs' joints get the minimum-norm rates
-  ``e = -J_j^+ J_b V_b`` that move the chassis at ``V`` with the wheels fixed, and the tool limb
-  is carried along with the chassis.
-
-**Box** (optional, for the box-to-platform task). The box is a point, its grasp point at its top
-centre, of height ``box_height``. When the gripper closes with the tool within
-:attr:`PlantConfig.grasp_tolerance` of the grasp point, the box is held: it keeps its offset to
-the tool until the gripper opens. Released within :attr:`PlantConfig.place_tolerance`
-(horizontally) of the platform's top centre, with its bottom no lower than
-:attr:`PlantConfig.place_height_tolerance` below the platform top and no higher than
-:attr:`PlantConfig.max_drop` above it, it rests on the platform (state ``"platform"``);
-released elsewhere it falls to the ground (z = 0) under the release point (``"dropped"``).
+The model, its equations and the reasons for the defaults: ``docs/simulation.md``.
 """
 
 from __future__ import annotations
@@ -87,9 +33,7 @@ from numba import njit
 from executor.state import Command, RobotState
 from pft.errors import PftError
 from pft.sim.disturbance import ChassisPush, Disturbance, JointImpulse, ToolForce
-from robot_models import Kinematics, Robot
-
-FloatArray = np.ndarray
+from robot_models import FloatArray, Kinematics, Robot
 
 BoxState = Literal["none", "ground", "held", "platform", "dropped"]
 
@@ -484,7 +428,7 @@ class Plant:
         for k in range(0, steps, per):
             n = min(per, steps - k)
             self._refresh(n * h)
-            times = start + h * np.arange(k, k + n)  # sub-step start times
+            times: FloatArray = start + h * np.arange(k, k + n, dtype=np.float64)  # sub-step starts
             self._advance(q_goal, v_target, h, times)
         self._time = start + dt
         self.metrics.time = self._time
