@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.common import print_table, write_json
-from learner.experiments.classification import format_lasa, run_lasa
+from learner.experiments.lasa import format_lasa, run_lasa
 
 LASA_DIR = Path(__file__).resolve().parents[1].parent / "shared" / "datasets" / "lasa"
 STRIDES = (1, 4)

@@ -87,3 +87,7 @@ class TubeConstructionError(LearnerError):
 
 class DatasetError(LearnerError):
     """A dataset file (e.g. a LASA .mat file) is missing or malformed."""
+
+
+class ExperimentError(LearnerError):
+    """An experiment was asked for something it cannot do (too few demonstrations, no data)."""

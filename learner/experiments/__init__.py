@@ -1,25 +1,23 @@
 """The paper's experiments (Section V), the LASA experiment and the GMM baseline they compare to.
 
 - :mod:`learner.experiments.classification`: Table I and encircle (Fig. 6), PFT against GMM;
-  the LASA leave-one-out experiment;
+- :mod:`learner.experiments.lasa`: the LASA leave-one-out experiment;
 - :mod:`learner.experiments.gmm`: the GMM/GMR baseline (EM with BIC);
-- :mod:`learner.experiments.figures`: the figures of both.
+- :mod:`learner.experiments.figures`: the figures of both;
+- :mod:`learner.experiments.runner`: how an experiment's cases run and its JSON is written.
 """
 
+from learner.errors import ExperimentError
 from learner.experiments.classification import (
     ClassificationResult,
-    ExperimentError,
-    LasaResult,
     classify_tests,
     format_classification,
-    format_lasa,
     run_classification,
     run_encircle,
-    run_lasa,
     run_table1,
     split_train_test,
-    subsample,
 )
+from learner.experiments.lasa import LasaResult, format_lasa, run_lasa, subsample
 
 __all__ = [
     "ClassificationResult",
