@@ -52,6 +52,7 @@ def _run(name: str, configuration: str, sigma: float) -> dict[str, Any]:
     from executor import Executor, ExecutorConfig
     from executor.reference import ReferenceProgram
     from pft.sim.plant import Plant, PlantConfig
+    from pft.tubes import tube_spec
 
     robot = robot_models.load(name)
     q0 = robot.configuration(configuration)
@@ -60,7 +61,7 @@ def _run(name: str, configuration: str, sigma: float) -> dict[str, Any]:
     cfg = ExecutorConfig()
     dt = cfg.dt
     tube = _tube(robot, kin.position(robot.tool_frame), sigma, TICKS * dt + 2.0)
-    ex = Executor(robot, tube, cfg)
+    ex = Executor(robot, tube_spec(tube), cfg)
     plant = Plant(robot, q0, PlantConfig())
     reference = ReferenceProgram(robot, cfg)
     tick_s, solve_s, iters, ref_s, ref_iters, qp_at_ref = [], [], [], [], [], []

@@ -46,8 +46,8 @@ import numpy as np
 import zenoh
 
 from benchmarks.common import print_table, summary_ms, time_calls, write_json
-from executor.tube import TubeData
 from executor.state import Command, RobotState, Status
+from executor.tube import TubeData
 from learner.tube import Tube
 from pft import bus, codec
 

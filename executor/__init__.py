@@ -1,15 +1,24 @@
-"""executor: the tube-following MPC, its CasADi reference and the recovery harness.
+"""executor: the tube-following MPC, its CasADi reference and approach planner.
 
 The Python API, in the order a user meets it::
 
     import robot_models
-    from executor import Executor, ExecutorConfig, RobotState
+    from executor import Executor, ExecutorConfig, RobotState, TubeSpec
 
     robot = robot_models.load("athlete")
-    ex = Executor(robot, tube, ExecutorConfig())       # tube: learner.tube.Tube
+    tube = TubeSpec(
+        id="line-1", label="line", dt=0.1, frame="world",
+        mean=mean,               # (n_steps, 3) [m]: the tool position's mean per step
+        covariance=covariance,   # (n_steps, 3, 3) [m^2], symmetric positive definite
+        contact=contact,         # (n_steps,): non-zero while the gripper holds the object
+        environment={"box": box_position},   # named points (3,) [m]
+    )
+    ex = Executor(robot, tube, ExecutorConfig())
     command, status = ex.step(RobotState(stamp=t, q=q, v=v))   # every dt seconds
 
 - :class:`Executor` (:mod:`executor.controller`): state in, command and status out.
+- :class:`TubeSpec`, :class:`TubeData`, :func:`check_tube` (:mod:`executor.tube`): the tube
+  the executor is handed, and the checked tube it runs.
 - :class:`ExecutorConfig` (:mod:`executor.config`): every tunable, validated.
 - :class:`RobotState`, :class:`Command`, :class:`Status` (:mod:`executor.state`).
 - :class:`TubeMPC` (:mod:`executor.mpc`): the OSQP horizon QP the executor solves each tick;
@@ -21,13 +30,12 @@ The Python API, in the order a user meets it::
 
 CasADi is imported only when the reference or the planner is used.
 """
-
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
 from executor.config import ExecutorConfig
-from executor.controller import Executor, TubeData, TubeSource, check_tube
+from executor.controller import Executor
 from executor.errors import (
     CommandLimitError,
     ConfigError,
@@ -46,6 +54,7 @@ from executor.errors import (
 )
 from executor.mpc import MPCResult, TubeMPC
 from executor.state import MODES, Command, RobotState, Status
+from executor.tube import TubeData, TubeSpec, check_tube
 
 if TYPE_CHECKING:
     from executor.planner import ApproachPlan, ApproachPlanner
@@ -98,7 +107,7 @@ __all__ = [
     "TubeInputError",
     "TubeMPC",
     "TubeShapeError",
-    "TubeSource",
+    "TubeSpec",
     "UnknownFrame",
     "check_tube",
 ]

@@ -53,11 +53,9 @@ cost, rather than bang-bang at every limit (which is both harsh and slow for ADM
 
 from __future__ import annotations
 
-import functools
 import math
 import time
-from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -66,239 +64,25 @@ from executor import safety
 from executor.config import ExecutorConfig
 from executor.constraints.stance import stance_velocity_target
 from executor.errors import (
-    CovarianceError,
     NonFiniteError,
     PlanningError,
     ReferenceSolveError,
     StateError,
-    TubeDimensionError,
-    TubeInputError,
     TubeShapeError,
 )
 from executor.horizon import FloatArray, HorizonProblem
 from executor.mpc import MPCResult, Observation, TubeMPC
 from executor.state import Command, Mode, RobotState, Status
+from executor.tube import TASK_DIM, TubeData, TubeSpec, check_tube, nonfinite_indices
 from robot_models import Robot
-
-TASK_DIM = 3
-"""The executor's task space: the tool frame's position."""
 
 QUATERNION_TOL = 1e-3
 """Largest accepted | |base quaternion| - 1 | of a measured state (renormalised below it)."""
-
-TUBE_FRAMES = ("world",)
-"""Tube frames the executor runs (the robot model's world frame)."""
 
 FEED_FORWARD_DAMPING = 0.01
 """Damping lambda of the feed-forward's least-squares inverse [m]: a tool velocity along a
 direction where the tool chain's Jacobian has singular value sigma is followed with the gain
 ``sigma^2 / (sigma^2 + lambda^2)`` (near a singularity, less than fully)."""
-
-
-def _first_bad(values: FloatArray) -> list[int]:
-    return [int(i) for i in np.flatnonzero(~np.isfinite(values.ravel()))[:10]]
-
-
-@dataclass(frozen=True, eq=False)
-class TubeData:
-    """A tube checked for execution, with what the executor precomputes.
-
-    Build with :func:`check_tube`.
-
-    Attributes:
-        id: the tube's id.
-        label: the motion label.
-        dt: time per step [s].
-        mean: tube centre, shape (n_steps, 3) [m].
-        covariance: covariance per step, shape (n_steps, 3, 3) [m^2], SPD.
-        contact: 1 while holding the object, shape (n_steps,).
-        environment: the environment's points (name -> position (3,) [m]).
-    """
-
-    id: str
-    label: str
-    dt: float
-    mean: FloatArray
-    covariance: FloatArray
-    contact: np.ndarray
-    environment: dict[str, FloatArray]
-
-    @property
-    def n_steps(self) -> int:
-        """Number of steps."""
-        return int(self.mean.shape[0])
-
-    @functools.cached_property
-    def sigma_min(self) -> FloatArray:
-        """The tube's smallest standard deviation per step [m], shape (n_steps,)."""
-        out: FloatArray = np.sqrt(np.linalg.eigvalsh(self.covariance)[:, 0])
-        return out
-
-    @functools.cached_property
-    def speed(self) -> FloatArray:
-        """Speed of the tube mean over each step [m/s], shape (n_steps - 1,)."""
-        out: FloatArray = np.linalg.norm(np.diff(self.mean, axis=0), axis=1) / self.dt
-        return out
-
-    def sample(self, steps: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Mean and covariance at fractional steps (linear interpolation, SPD preserved).
-
-        Args:
-            steps: clock values in steps, shape (k,), clipped to [0, n_steps - 1].
-
-        Returns:
-            ``(means (k, 3), covariances (k, 3, 3))``.
-        """
-        last = self.n_steps - 1
-        s = np.minimum(np.maximum(steps, 0.0), last)
-        i0 = np.minimum(s.astype(np.int64), last - 1)
-        f = s - i0
-        g = 1.0 - f
-        means = g[:, None] * self.mean[i0] + f[:, None] * self.mean[i0 + 1]
-        covs = g[:, None, None] * self.covariance[i0] + f[:, None, None] * self.covariance[i0 + 1]
-        return means, covs
-
-    def mahalanobis(self, point: FloatArray, step: float) -> float:
-        """Mahalanobis distance of a point to the tube at a fractional step."""
-        last = self.n_steps - 1
-        s = min(max(step, 0.0), float(last))
-        i0 = min(int(s), last - 1)
-        f = s - i0
-        e = point - ((1.0 - f) * self.mean[i0] + f * self.mean[i0 + 1])
-        cov = (1.0 - f) * self.covariance[i0] + f * self.covariance[i0 + 1]
-        return float(math.sqrt(max(0.0, float(e @ np.linalg.solve(cov, e)))))
-
-    def contact_at(self, step: float) -> bool:
-        """The contact flag of the step the clock is in."""
-        k = min(math.floor(step + 1e-9), self.n_steps - 1)
-        return bool(self.contact[max(k, 0)])
-
-    def contact_onset(self, step: float) -> int:
-        """The first step of the contact segment holding ``step`` (``step`` if not in one)."""
-        k = min(max(math.floor(step + 1e-9), 0), self.n_steps - 1)
-        while k > 0 and self.contact[k - 1]:
-            k -= 1
-        return k
-
-    def nearest_step(self, point: FloatArray) -> int:
-        """The step whose ellipsoid is nearest (Mahalanobis) to a point."""
-        e = point[None, :] - self.mean
-        d2 = np.einsum("ki,ki->k", e, np.linalg.solve(self.covariance, e[:, :, None])[:, :, 0])
-        return int(np.argmin(d2))
-
-
-class TubeSource(Protocol):
-    """What the executor reads from a tube (:class:`learner.tube.Tube` has all of it)."""
-
-    @property
-    def label(self) -> str:
-        """The motion label."""
-        ...
-
-    @property
-    def dt(self) -> float:
-        """Time per step [s]."""
-        ...
-
-    @property
-    def frame(self) -> str:
-        """The frame the positions are in."""
-        ...
-
-    @property
-    def mean(self) -> Any:
-        """Tube centre, shape (n_steps, 3) [m]."""
-        ...
-
-    @property
-    def covariance(self) -> Any:
-        """Covariance per step, shape (n_steps, 3, 3) [m^2]."""
-        ...
-
-    @property
-    def contact(self) -> Any:
-        """Contact flag per step, shape (n_steps,)."""
-        ...
-
-    @property
-    def environment(self) -> Any:
-        """The environment (its ``positions``: name -> (3,) [m])."""
-        ...
-
-    def id(self) -> str:
-        """A short content hash."""
-        ...
-
-
-def check_tube(tube: TubeSource) -> TubeData:
-    """Check that a tube can be executed and precompute what the executor needs.
-
-    Args:
-        tube: a :class:`learner.tube.Tube` (or any object with its fields: ``mean``,
-            ``covariance``, ``contact``, ``dt``, ``frame``, ``environment``, ``label``, ``id``).
-
-    Returns:
-        The checked tube data.
-
-    Raises:
-        TubeDimensionError: the tube is not 3-D (the tool position).
-        TubeShapeError: covariance or contact shapes do not match the mean.
-        NonFiniteError: NaN or infinite numbers in the mean, covariance or dt.
-        CovarianceError: a covariance that is not symmetric positive definite.
-        TubeInputError: an unsupported frame, fewer than 2 steps, or a bad dt.
-    """
-    mean = np.array(tube.mean, dtype=np.float64)
-    if mean.ndim != 2 or mean.shape[0] < 2:
-        raise TubeShapeError("mean", mean.shape, "(n_steps, 3) with n_steps >= 2")
-    if mean.shape[1] != TASK_DIM:
-        raise TubeDimensionError(TASK_DIM, int(mean.shape[1]), mean.shape)
-    n = mean.shape[0]
-    bad = _first_bad(mean)
-    if bad:
-        raise NonFiniteError("tube mean", bad)
-    cov = np.array(tube.covariance, dtype=np.float64)
-    if cov.shape != (n, TASK_DIM, TASK_DIM):
-        raise TubeShapeError("covariance", cov.shape, f"({n}, 3, 3)")
-    bad = _first_bad(cov)
-    if bad:
-        raise NonFiniteError("tube covariance", bad)
-    asym = np.abs(cov - np.swapaxes(cov, 1, 2)).max(axis=(1, 2))
-    scale = np.maximum(np.abs(cov).max(axis=(1, 2)), 1e-300)
-    eig = np.linalg.eigvalsh(0.5 * (cov + np.swapaxes(cov, 1, 2)))
-    bad_steps = np.flatnonzero((asym > 1e-9 * scale) | (eig[:, 0] <= 0.0))
-    if bad_steps.size:
-        k = int(bad_steps[0])
-        raise CovarianceError(k, float(eig[k, 0]), float(asym[k]))
-    contact = np.array(tube.contact)
-    if contact.shape != (n,):
-        raise TubeShapeError("contact", contact.shape, f"({n},)")
-    dt = float(tube.dt)
-    if not math.isfinite(dt):
-        raise NonFiniteError("tube dt", [0])
-    if dt <= 0:
-        raise TubeInputError(f"tube dt must be > 0 [s], got {dt}")
-    if tube.frame not in TUBE_FRAMES:
-        raise TubeInputError(
-            f"tube frame {tube.frame!r} is not supported; supported: {TUBE_FRAMES}"
-        )
-    env: dict[str, FloatArray] = {}
-    for name, pos in getattr(tube.environment, "positions", {}).items():
-        p = np.array(pos, dtype=np.float64)
-        if p.shape == (TASK_DIM,) and np.all(np.isfinite(p)):
-            env[str(name)] = p
-    ident = tube.id()
-    cov = 0.5 * (cov + np.swapaxes(cov, 1, 2))
-    for arr in (mean, cov):
-        arr.setflags(write=False)
-    return TubeData(
-        id=str(ident),
-        label=str(tube.label),
-        dt=dt,
-        mean=mean,
-        covariance=cov,
-        contact=(contact != 0).astype(np.int8),
-        environment=env,
-    )
 
 
 class _StraightApproach:
@@ -343,7 +127,7 @@ class Executor:
 
     Args:
         robot: the robot from ``robot_models.load``.
-        tube: the tube to execute (a :class:`learner.tube.Tube`).
+        tube: the tube to execute.
         config: the configuration.
         object_position: where the object to grasp is [m], shape (3,), or None to take it
             from the tube's environment.
@@ -357,7 +141,7 @@ class Executor:
     def __init__(
         self,
         robot: Robot,
-        tube: TubeSource,
+        tube: TubeSpec,
         config: ExecutorConfig | None = None,
         *,
         object_position: FloatArray | None = None,
@@ -458,12 +242,12 @@ class Executor:
         p = np.array(position, dtype=np.float64)
         if p.shape != (TASK_DIM,):
             raise TubeShapeError("object_position", p.shape, "(3,)")
-        bad = _first_bad(p)
+        bad = nonfinite_indices(p)
         if bad:
             raise NonFiniteError("object position", bad)
         self._object_override = p
 
-    def set_tube(self, tube: TubeSource) -> None:
+    def set_tube(self, tube: TubeSpec | TubeData) -> None:
         """Replace the tube without a jump: continue from the new tube's nearest point.
 
         Before the clock has started (idle, approach) the approach restarts towards the new
@@ -611,7 +395,7 @@ class Executor:
         if v.shape != (s.nv,):
             raise StateError("v", f"has shape {v.shape}, expected ({s.nv},) for {self.robot.name}")
         for arr, name in ((q, "q"), (v, "v")):
-            bad = _first_bad(arr)
+            bad = nonfinite_indices(arr)
             if bad:
                 raise StateError(name, f"holds NaN or infinite numbers at indices {bad}")
         if s.n_base:

@@ -475,6 +475,7 @@ def run_trial(
     from executor.controller import Executor
     from learner.construction import learn_pft
     from pft.sim import box_task
+    from pft.tubes import tube_spec
 
     wall0 = time.perf_counter()
     cfg = ctx.config
@@ -497,7 +498,7 @@ def run_trial(
         platform=env.positions["platform"],
         box_height=ctx.scene.box_height,
     )
-    executor = Executor(ctx.robot, tube, cfg.executor_config)
+    executor = Executor(ctx.robot, tube_spec(tube), cfg.executor_config)
     dt = cfg.executor_config.dt
     t_end = cfg.timeout_factor * tube.duration + cfg.timeout_margin
 

@@ -10,6 +10,7 @@ import robot_models
 from executor import Executor, ExecutorConfig, RobotState, StateError
 from pft.sim.disturbance import ChassisPush, JointImpulse, ToolForce
 from pft.sim.plant import Plant, PlantConfig
+from pft.tubes import tube_spec
 
 CFG = ExecutorConfig(deadline_ms=1e3)  # tests never time anything (see test_executor_panda)
 
@@ -31,7 +32,7 @@ def test_undisturbed_run_inside_every_tick(athlete: robot_models.Robot) -> None:
     tube = make_tube(
         p0 + np.array([0.01, 0.0, -0.01]), np.array([-0.1, 0.2, 0.1]), n=50, sigma=0.02
     )
-    ex = Executor(athlete, tube, CFG)
+    ex = Executor(athlete, tube_spec(tube), CFG)
     plant = Plant(athlete, q0, PlantConfig(substep=0.004))
     ticks = run(ex, plant, 10.0)
     assert ticks[-1][1].mode == "done"
@@ -59,7 +60,7 @@ def test_short_recovery(athlete: robot_models.Robot, push: object) -> None:
     tube = make_tube(
         p0 + np.array([0.01, 0.0, -0.01]), np.array([-0.1, 0.2, 0.1]), n=60, sigma=0.01
     )
-    ex = Executor(athlete, tube, CFG)
+    ex = Executor(athlete, tube_spec(tube), CFG)
     plant = Plant(athlete, q0, PlantConfig(substep=0.004))
     ticks = run(ex, plant, 9.0, push, push_at=2.0)
     statuses = [s for _, s in ticks]
@@ -75,7 +76,7 @@ def test_short_recovery(athlete: robot_models.Robot, push: object) -> None:
 
 def test_bad_base_quaternion(athlete: robot_models.Robot) -> None:
     q0, p0 = _start(athlete)
-    ex = Executor(athlete, make_tube(p0, np.array([0.0, 0.1, 0.0])), CFG)
+    ex = Executor(athlete, tube_spec(make_tube(p0, np.array([0.0, 0.1, 0.0]))), CFG)
     q = q0.copy()
     q[3:7] *= 1.1
     with pytest.raises(StateError, match="quaternion"):

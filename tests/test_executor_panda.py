@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -19,11 +18,13 @@ from executor import (
     StateError,
     TubeDimensionError,
     TubeInputError,
+    TubeSpec,
 )
 from learner.demonstration import Environment
 from learner.tube import Tube
 from pft.sim.disturbance import JointImpulse
 from pft.sim.plant import Plant, PlantConfig
+from pft.tubes import tube_spec
 
 CREATED = "2025-01-01T00:00:00.000Z"
 
@@ -113,7 +114,7 @@ def assert_within_limits(robot: robot_models.Robot, ticks: list[tuple[Any, Any]]
 def test_undisturbed_run_stays_inside_and_finishes(panda: robot_models.Robot) -> None:
     q0, p0 = _start(panda)
     tube = make_tube(p0 + np.array([0.005, 0.0, 0.0]), np.array([0.0, 0.12, 0.06]))
-    ex = Executor(panda, tube, CFG)
+    ex = Executor(panda, tube_spec(tube), CFG)
     ticks = run(ex, Plant(panda, q0, PlantConfig(substep=0.005)), 12.0)
     modes = [s.mode for _, s in ticks]
     assert modes[-1] == "done"
@@ -150,7 +151,7 @@ def test_a_mean_moving_along_a_wide_tube_is_followed_without_lag(panda: robot_mo
         n_demonstrations=5,
         created=CREATED,
     )
-    ex = Executor(panda, tube, CFG)
+    ex = Executor(panda, tube_spec(tube), CFG)
     ticks = run(ex, Plant(panda, q0, PlantConfig(substep=0.005)), 8.0)
     following = [s.mahalanobis for _, s in ticks if s.mode == "tracking"]
     assert ticks[-1][1].mode == "done"
@@ -163,7 +164,7 @@ def test_a_mean_moving_along_a_wide_tube_is_followed_without_lag(panda: robot_mo
 def test_clock_stops_outside_and_resumes(panda: robot_models.Robot) -> None:
     q0, p0 = _start(panda)
     tube = make_tube(p0, np.array([0.0, 0.15, 0.0]), sigma=0.005)
-    ex = Executor(panda, tube, CFG)
+    ex = Executor(panda, tube_spec(tube), CFG)
     push = JointImpulse(joints=("panda_joint2", "panda_joint4"), delta_v=(0.8, -0.8))
     ticks = run(ex, Plant(panda, q0, PlantConfig(substep=0.005)), 10.0, push, push_at=2.0)
     statuses = [s for _, s in ticks]
@@ -186,10 +187,10 @@ def test_clock_waits_while_the_tool_could_not_stop_inside(panda: robot_models.Ro
     """
     q0, p0 = _start(panda)
     tube = make_tube(p0, np.array([0.0, 0.05, 0.0]))
-    still = Executor(panda, tube, CFG)
+    still = Executor(panda, tube_spec(tube), CFG)
     _, status = still.step(RobotState(stamp=0.0, q=q0, v=np.zeros(panda.nv)))
     assert status.mode == "tracking" and status.step > 0.0  # at rest: the clock runs
-    fast = Executor(panda, tube, CFG)
+    fast = Executor(panda, tube_spec(tube), CFG)
     v = np.zeros(panda.nv)
     v[1] = 1.0  # panda_joint2 [rad/s]
     _, status = fast.step(RobotState(stamp=0.0, q=q0, v=v))
@@ -204,7 +205,7 @@ def test_state_outside_the_joint_limits(panda: robot_models.Robot) -> None:
     j = 3  # panda_joint4
     q0[j] = lim.q_max[j] + 0.05
     tube = make_tube(p0, np.array([0.0, 0.05, 0.0]))
-    ex = Executor(panda, tube, CFG)
+    ex = Executor(panda, tube_spec(tube), CFG)
     plant = Plant(panda, q0, PlantConfig(substep=0.005))
     ticks = run(ex, plant, 3.0, until_done=False)
     assert all(s.mode != "decelerating" for _, s in ticks[2:])
@@ -215,7 +216,7 @@ def test_state_outside_the_joint_limits(panda: robot_models.Robot) -> None:
 def test_unreachable_tube_holds_still(panda: robot_models.Robot) -> None:
     q0, p0 = _start(panda)
     tube = make_tube(p0 + np.array([3.0, 0.0, 0.0]), np.array([0.0, 0.1, 0.0]))
-    ex = Executor(panda, tube, CFG)
+    ex = Executor(panda, tube_spec(tube), CFG)
     ticks = run(ex, Plant(panda, q0, PlantConfig(substep=0.005)), 1.0, until_done=False)
     assert all(s.mode == "unreachable" for _, s in ticks)
     assert "beyond its reach" in (ticks[0][1].last_error or "")
@@ -232,7 +233,7 @@ def test_gripper_closes_only_at_the_object(panda: robot_models.Robot) -> None:
     path = np.array([0.0, 0.1, 0.0])
     grasp = p0 + path * 15 / (n - 1)
     tube = make_tube(p0, path, n=n, contact=contact, environment={"box": grasp})
-    ex = Executor(panda, tube, ExecutorConfig(grasp_tolerance=0.01, deadline_ms=1e3))
+    ex = Executor(panda, tube_spec(tube), ExecutorConfig(grasp_tolerance=0.01, deadline_ms=1e3))
     assert ex.object_position is not None
     np.testing.assert_allclose(ex.object_position, grasp)
     ticks = run(ex, Plant(panda, q0, PlantConfig(substep=0.005)), 8.0)
@@ -241,7 +242,9 @@ def test_gripper_closes_only_at_the_object(panda: robot_models.Robot) -> None:
     assert ticks[-1][0].gripper_closed is False
     # the object somewhere else: the clock waits at the grasp, then goes on with it open
     ex = Executor(
-        panda, tube, ExecutorConfig(grasp_tolerance=0.01, grasp_timeout=0.5, deadline_ms=1e3)
+        panda,
+        tube_spec(tube),
+        ExecutorConfig(grasp_tolerance=0.01, grasp_timeout=0.5, deadline_ms=1e3),
     )
     ex.set_object_position(grasp + np.array([0.0, 0.0, 0.2]))
     ticks = run(ex, Plant(panda, q0, PlantConfig(substep=0.005)), 8.0)
@@ -254,12 +257,12 @@ def test_gripper_closes_only_at_the_object(panda: robot_models.Robot) -> None:
 def test_set_tube_continues_without_a_jump(panda: robot_models.Robot) -> None:
     q0, p0 = _start(panda)
     path = np.array([0.0, 0.12, 0.0])
-    ex = Executor(panda, make_tube(p0, path), CFG)
+    ex = Executor(panda, tube_spec(make_tube(p0, path)), CFG)
     plant = Plant(panda, q0, PlantConfig(substep=0.005))
     ticks = run(ex, plant, 2.0, until_done=False)
     before = ticks[-1][1].step
     new = make_tube(p0 + np.array([0.0, 0.0, 0.004]), path, n=120, dt=0.05)  # twice as many steps
-    ex.set_tube(new)
+    ex.set_tube(tube_spec(new))
     command, status = ex.step(plant.state)
     assert status.tube_id == new.id()
     assert status.mode == "tracking"
@@ -269,7 +272,7 @@ def test_set_tube_continues_without_a_jump(panda: robot_models.Robot) -> None:
 
 def test_bad_states(panda: robot_models.Robot) -> None:
     q0, p0 = _start(panda)
-    ex = Executor(panda, make_tube(p0, np.array([0.0, 0.1, 0.0])))
+    ex = Executor(panda, tube_spec(make_tube(p0, np.array([0.0, 0.1, 0.0]))))
     with pytest.raises(StateError, match=r"shape \(6,\), expected \(7,\)"):
         ex.step(RobotState(0.0, q0[:6], np.zeros(7)))
     bad = q0.copy()
@@ -282,24 +285,13 @@ def test_bad_states(panda: robot_models.Robot) -> None:
         RobotState(float("nan"), q0, np.zeros(7))
 
 
-@dataclass
-class _RawTube:
-    """A tube-like object that skips the learner's own checks (the executor must not)."""
-
-    mean: np.ndarray
-    covariance: np.ndarray
-    contact: np.ndarray
-    dt: float = 0.1
-    frame: str = "world"
-    label: str = "raw"
-    environment: Any = field(default_factory=lambda: Environment(positions={}))
-
-    def id(self) -> str:
-        return "raw"
-
-
-def _raw(n: int = 5) -> _RawTube:
-    return _RawTube(
+def _raw(n: int = 5, frame: str = "world") -> TubeSpec:
+    """A tube that skips the learner's own checks (the executor must not)."""
+    return TubeSpec(
+        id="raw",
+        label="raw",
+        dt=0.1,
+        frame=frame,
         mean=np.zeros((n, 3)) + np.array([0.3, 0.0, 0.5]),
         covariance=np.repeat(1e-4 * np.eye(3)[None], n, axis=0),
         contact=np.zeros(n, np.int8),
@@ -322,7 +314,7 @@ def test_bad_tubes(panda: robot_models.Robot) -> None:
         created=CREATED,
     )
     with pytest.raises(TubeDimensionError) as info:
-        Executor(panda, flat)
+        Executor(panda, tube_spec(flat))
     assert (info.value.expected, info.value.got) == (3, 2)
     raw = _raw()
     raw.mean[3, 1] = np.nan
@@ -337,11 +329,10 @@ def test_bad_tubes(panda: robot_models.Robot) -> None:
     raw.covariance[1, 0, 1] = 1e-5  # not symmetric
     with pytest.raises(CovarianceError, match="step 1"):
         Executor(panda, raw)
-    raw = _raw()
-    raw.frame = "panda_link0"
+    raw = _raw(frame="panda_link0")
     with pytest.raises(TubeInputError, match="frame 'panda_link0' is not supported"):
         Executor(panda, raw)
-    ex = Executor(panda, make_tube(p0, np.array([0.0, 0.1, 0.0])))
+    ex = Executor(panda, tube_spec(make_tube(p0, np.array([0.0, 0.1, 0.0]))))
     with pytest.raises(NonFiniteError):
         ex.set_object_position(np.array([0.0, np.nan, 0.0]))
     bad = _raw()
@@ -355,7 +346,7 @@ def test_late_and_failed_solves_brake_within_the_limits(panda: robot_models.Robo
     q0, p0 = _start(panda)
     tube = make_tube(p0, np.array([0.0, 0.1, 0.0]))
     # every tick late: the executor brakes and says why
-    ex = Executor(panda, tube, ExecutorConfig(deadline_ms=1e-6))
+    ex = Executor(panda, tube_spec(tube), ExecutorConfig(deadline_ms=1e-6))
     ticks = run(ex, Plant(panda, q0, PlantConfig(substep=0.005)), 0.5, until_done=False)
     assert all(s.mode == "decelerating" for _, s in ticks)
     reason = ticks[-1][1].last_error or ""
@@ -364,7 +355,9 @@ def test_late_and_failed_solves_brake_within_the_limits(panda: robot_models.Robo
     np.testing.assert_allclose(ticks[-1][0].v_target, 0.0)
     # every solve failed (an iteration cap far too low to reach the accepted residual)
     cfg = ExecutorConfig(deadline_ms=1e3, osqp_max_iter=10, osqp_accept_residual=1e-12)
-    ex = Executor(panda, make_tube(p0 + np.array([0.05, 0.0, 0.0]), np.array([0.0, 0.1, 0.0])), cfg)
+    ex = Executor(
+        panda, tube_spec(make_tube(p0 + np.array([0.05, 0.0, 0.0]), np.array([0.0, 0.1, 0.0]))), cfg
+    )
     moving = Plant(panda, q0, PlantConfig(substep=0.005))
     ticks = run(ex, moving, 0.3, until_done=False)
     assert any(s.mode == "decelerating" and "QP" in (s.last_error or "") for _, s in ticks)

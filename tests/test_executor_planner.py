@@ -11,6 +11,7 @@ from executor import Executor, ExecutorConfig, PlanningError
 from executor.config import ApproachPlanner as ApproachPlannerMode
 from executor.planner import ApproachPlanner
 from pft.sim.plant import Plant, PlantConfig
+from pft.tubes import tube_spec
 
 
 @pytest.fixture(scope="module")
@@ -64,7 +65,7 @@ def test_executor_approaches_then_tracks(
     tube = make_tube(p0 + np.array([-0.12, 0.1, 0.05]), np.array([0.0, 0.05, 0.0]), n=20)
     # "auto" with little patience: it plans soon after the straight reference has arrived
     cfg = ExecutorConfig(deadline_ms=1e3, approach_planner=planner, approach_stall_time=0.3)
-    ex = Executor(panda, tube, cfg)
+    ex = Executor(panda, tube_spec(tube), cfg)
     ticks = run(ex, Plant(panda, q0, PlantConfig(substep=0.005)), 10.0)
     modes = [s.mode for _, s in ticks]
     assert modes[0] == "approach" and modes[-1] == "done"
@@ -81,7 +82,7 @@ def test_unreachable_first_node_is_reported(panda: robot_models.Robot) -> None:
     top = kin.position("panda_joint1") + np.array([0.0, 0.0, 0.98])
     tube = make_tube(top, np.array([0.0, 0.0, -0.3]), n=20)
     cfg = ExecutorConfig(deadline_ms=1e3, approach_planner="always")
-    ex = Executor(panda, tube, cfg)
+    ex = Executor(panda, tube_spec(tube), cfg)
     ticks = run(ex, Plant(panda, q0, PlantConfig(substep=0.005)), 0.5, until_done=False)
     assert ticks[-1][1].mode == "unreachable"
     assert "no approach" in (ticks[-1][1].last_error or "")

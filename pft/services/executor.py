@@ -80,8 +80,8 @@ class Controller(Protocol):
     def set_tube(self, tube: Any) -> None:
         """Replace the tube, continuing from its nearest point.
 
-        ``tube`` is the checked data of :func:`executor.controller.check_tube`
-        (:class:`executor.controller.TubeData`, its id the attribute ``id``), made off the
+        ``tube`` is the checked data of :func:`executor.tube.check_tube`
+        (:class:`executor.tube.TubeData`, its id the attribute ``id``), made off the
         control loop by :meth:`DaemonCore.prepare_tube`.
         """
         ...
@@ -208,8 +208,9 @@ class Inbox:
 def _default_factory(exec_config: Any) -> ControllerFactory:
     def make(robot: Any, tube: Any) -> Controller:
         from executor.controller import Executor
+        from pft.tubes import tube_spec
 
-        return Executor(robot, tube, exec_config)
+        return Executor(robot, tube_spec(tube), exec_config)
 
     return make
 
@@ -269,13 +270,14 @@ class DaemonCore:
 
     def prepare_tube(self, payload: bytes, source: str) -> tuple[Any, Any, Exception | None]:
         """Parse and check a tube payload, in any thread: (tube, checked data, error)."""
-        from executor.controller import check_tube
+        from executor.tube import check_tube
         from learner.io.tube_file import tube_from_json
+        from pft.tubes import tube_spec
 
         try:
             bus.check_payload_size("tube", len(payload))
             tube = tube_from_json(payload, source)
-            return tube, check_tube(tube), None
+            return tube, check_tube(tube_spec(tube)), None
         except (LearnerError, ExecutorError, PftError) as exc:
             return None, None, exc
 
