@@ -30,6 +30,7 @@ The Python API, in the order a user meets it::
 
 CasADi is imported only when the reference or the planner is used.
 """
+
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
@@ -50,7 +51,6 @@ from executor.errors import (
     TubeDimensionError,
     TubeInputError,
     TubeShapeError,
-    UnknownFrame,
 )
 from executor.mpc import MPCResult, TubeMPC
 from executor.state import MODES, Command, RobotState, Status
@@ -108,6 +108,5 @@ __all__ = [
     "TubeMPC",
     "TubeShapeError",
     "TubeSpec",
-    "UnknownFrame",
     "check_tube",
 ]

@@ -70,11 +70,11 @@ from executor.errors import (
     StateError,
     TubeShapeError,
 )
-from executor.horizon import FloatArray, HorizonProblem
+from executor.horizon import HorizonProblem
 from executor.mpc import MPCResult, Observation, TubeMPC
 from executor.state import Command, Mode, RobotState, Status
 from executor.tube import TASK_DIM, TubeData, TubeSpec, check_tube, nonfinite_indices
-from robot_models import Robot
+from robot_models import FloatArray, Robot
 
 QUATERNION_TOL = 1e-3
 """Largest accepted | |base quaternion| - 1 | of a measured state (renormalised below it)."""

@@ -2,7 +2,9 @@
 
 Every exception that a caller can cause carries the offending values, so a daemon can put it
 on the status line as it is and a test can check what was wrong and where. Third-party
-failures (OSQP setup, CasADi) are wrapped with ``raise ... from exc``.
+failures (OSQP setup, CasADi) are wrapped with ``raise ... from exc``. A tool or stance frame
+missing from the robot model is :class:`robot_models.UnknownFrame`, raised by the model's own
+lookup.
 
 Run-time trouble that the controller handles by itself (a failed or late solve, a tube the
 robot cannot reach) is not raised: it is reported on :class:`executor.state.Status`
@@ -132,21 +134,6 @@ class RobotModelUnsupported(ExecutorError):
         self.joint = joint
         self.reason = reason
         super().__init__(f"robot model, joint {joint!r}: {reason}")
-
-
-class UnknownFrame(ExecutorError):
-    """A frame name is not in the robot model.
-
-    Attributes:
-        name: the requested frame.
-        available: the model's frame names.
-    """
-
-    def __init__(self, name: str, available: Sequence[str]) -> None:
-        self.name = name
-        self.available = tuple(available)
-        shown = ", ".join(self.available[:12]) + (", ..." if len(self.available) > 12 else "")
-        super().__init__(f"unknown frame {name!r}; available: {shown}")
 
 
 class SolverSetupError(ExecutorError):

@@ -38,8 +38,8 @@ from executor.constraints import (
     TubeConstraint,
     braking_profile,
 )
-from executor.constraints.constraint import ConstraintTerm, FloatArray
-from executor.horizon import HorizonProblem, Layout, Linearization, RobotStructure
+from executor.constraints.constraint import ConstraintTerm
+from executor.horizon import HorizonProblem, Layout, Linearization
 from executor.objectives import (
     BrakingObjective,
     ObjectiveTerm,
@@ -49,7 +49,8 @@ from executor.objectives import (
     TrackingObjective,
 )
 from executor.qp import QP, QPSolution
-from robot_models import Kinematics, Robot
+from executor.structure import RobotStructure
+from robot_models import FloatArray, Kinematics, Robot
 
 
 @dataclass(frozen=True)

@@ -59,8 +59,10 @@ from typing import NamedTuple
 import numpy as np
 import scipy.sparse as sp
 
-from executor.constraints.constraint import FloatArray, IntArray, SparseBlock
-from executor.horizon import HorizonProblem, Layout, Linearization, RobotStructure
+from executor.constraints.constraint import SparseBlock
+from executor.horizon import HorizonProblem, Layout, Linearization
+from executor.structure import IntArray, RobotStructure
+from robot_models import FloatArray
 
 
 class Objective(NamedTuple):

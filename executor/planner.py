@@ -34,11 +34,10 @@ import numpy as np
 import pinocchio as pin
 
 from executor.config import ExecutorConfig
-from executor.constraints.constraint import FloatArray
 from executor.errors import PlanningError
-from executor.horizon import RobotStructure
 from executor.reference import CasadiKinematics
-from robot_models import Robot
+from executor.structure import RobotStructure
+from robot_models import FloatArray, Robot
 
 SPEED_FRACTION = 0.8
 """Fraction of the joints' velocity and acceleration limits a planned path uses."""

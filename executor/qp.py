@@ -23,10 +23,12 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from executor.constraints.constraint import ConstraintTerm, FloatArray, IntArray
+from executor.constraints.constraint import ConstraintTerm
 from executor.errors import SolverSetupError
 from executor.horizon import HorizonProblem, Linearization
 from executor.objectives import ObjectiveTerm
+from executor.structure import IntArray
+from robot_models import FloatArray
 
 _SOLVED = {"solved", "solved inaccurate"}
 _CAPPED = {"maximum iterations reached", "run time limit reached"}

@@ -38,16 +38,17 @@ import pinocchio as pin
 
 from executor.config import ExecutorConfig
 from executor.constraints import JointLimitConstraint
-from executor.constraints.constraint import OSQP_INFINITY, FloatArray
+from executor.constraints.constraint import OSQP_INFINITY
 from executor.errors import ReferenceSolveError, RobotModelUnsupported
-from executor.horizon import HorizonProblem, Layout, Linearization, RobotStructure
+from executor.horizon import HorizonProblem, Layout, Linearization
 from executor.objectives import (
     BrakingObjective,
     PostureObjective,
     SlackObjective,
     SmoothnessObjective,
 )
-from robot_models import Robot
+from executor.structure import RobotStructure
+from robot_models import FloatArray, Robot
 
 _AXES = {
     "JointModelRX": (0, "R"),

@@ -24,7 +24,8 @@ from __future__ import annotations
 import numpy as np
 
 from executor.errors import CommandLimitError
-from executor.horizon import FloatArray, RobotStructure
+from executor.structure import RobotStructure
+from robot_models import FloatArray
 
 TOLERANCE = 1e-9
 """Round-off allowed by :func:`check_command` [rad, rad/s]."""

@@ -17,11 +17,9 @@ from dataclasses import asdict, dataclass
 from typing import Any, Final, Literal
 
 import numpy as np
-from numpy.typing import NDArray
 
 from executor.errors import StateError
-
-FloatArray = NDArray[np.float64]
+from robot_models import FloatArray
 
 Mode = Literal["idle", "approach", "tracking", "recovering", "done", "decelerating", "unreachable"]
 

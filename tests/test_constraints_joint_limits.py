@@ -8,10 +8,11 @@ import pytest
 from executor.constraints import JointLimitConstraint, braking_profile
 from executor.constraints.constraint import OSQP_INFINITY
 from executor.errors import CommandLimitError
-from executor.horizon import HorizonProblem, Layout, Linearization, RobotStructure
+from executor.horizon import HorizonProblem, Layout, Linearization
 from executor.objectives import PostureObjective, SmoothnessObjective
 from executor.qp import QP
 from executor.safety import braking_command, check_command, enforce_limits
+from executor.structure import RobotStructure
 
 
 def _structure() -> RobotStructure:

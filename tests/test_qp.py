@@ -9,10 +9,11 @@ import robot_models
 from executor.config import ExecutorConfig
 from executor.constraints.constraint import Constraint, ConstraintTerm
 from executor.errors import SolverSetupError
-from executor.horizon import HorizonProblem, Layout, Linearization, RobotStructure
+from executor.horizon import HorizonProblem, Layout, Linearization
 from executor.mpc import TubeMPC
 from executor.objectives import Objective, ObjectiveTerm, SmoothnessObjective
 from executor.qp import QP
+from executor.structure import RobotStructure
 
 
 class _Box(ConstraintTerm):

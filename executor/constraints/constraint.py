@@ -12,12 +12,10 @@ from abc import ABC, abstractmethod
 from typing import NamedTuple
 
 import numpy as np
-from numpy.typing import NDArray
 
 from executor.horizon import HorizonProblem, Linearization
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
+from executor.structure import IntArray
+from robot_models import FloatArray
 
 OSQP_INFINITY = 1e30
 """What stands for an absent bound: OSQP clips to its own infinity (1e30) and treats a row

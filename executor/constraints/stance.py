@@ -20,8 +20,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from executor.constraints.constraint import Constraint, ConstraintTerm, FloatArray
-from executor.horizon import HorizonProblem, Layout, Linearization, RobotStructure
+from executor.constraints.constraint import Constraint, ConstraintTerm
+from executor.horizon import HorizonProblem, Layout, Linearization
+from executor.structure import RobotStructure
+from robot_models import FloatArray
 
 
 def stance_velocity_target(

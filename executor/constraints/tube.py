@@ -42,9 +42,10 @@ import numpy as np
 from scipy.spatial import ConvexHull
 
 from executor.config import POLYTOPE_FACES
-from executor.constraints.constraint import OSQP_INFINITY, Constraint, ConstraintTerm, FloatArray
+from executor.constraints.constraint import OSQP_INFINITY, Constraint, ConstraintTerm
 from executor.errors import ConfigError
 from executor.horizon import HorizonProblem, Layout, Linearization
+from robot_models import FloatArray
 
 
 def _icosahedron() -> FloatArray:
