@@ -57,7 +57,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from learner.covariance import regularize_covariances
-from learner.demonstration import EFFECTOR, Demonstration, Environment
+from learner.demonstration import EFFECTOR, Demonstration, Environment, FloatArray
 from learner.dtw import dtw, dtw_weighted_mean
 from learner.errors import LearnerError, TubeConstructionError
 from learner.keytimes import key_time_table
@@ -86,9 +86,9 @@ __all__ = [
     "build_pft",
     "learn_pft",
     "make_pft",
+    "resample",
 ]
 
-FloatArray = NDArray[np.float64]
 
 DEFAULT_FLOOR_RATIO = 0.02
 """Smallest tube standard deviation as a fraction of the scene scale L."""
@@ -152,8 +152,17 @@ def _mean_per_step(values: FloatArray, steps: NDArray[np.intp], n: int) -> Float
     return np.asarray(out / counts[:, None], dtype=np.float64)
 
 
-def _resample(seq: FloatArray, n: int) -> FloatArray:
-    """Linear interpolation of ``seq`` (p, d) over its index to n samples."""
+def resample(seq: FloatArray, n: int) -> FloatArray:
+    """Linear interpolation of a sequence over its sample index to ``n`` samples.
+
+    Args:
+        seq: the sequence, shape (p, d), p >= 1.
+        n: number of samples wanted, >= 1.
+
+    Returns:
+        Shape (n, d): the first and last samples of ``seq`` and ``n - 2`` evenly spaced in
+        index between them (a copy of ``seq`` when p == n; ``seq[0]`` repeated when p == 1).
+    """
     p = seq.shape[0]
     if p == n:
         return seq.copy()
@@ -296,7 +305,7 @@ def build_pft(
     n_steps = int(np.median([p.shape[0] for p in paths])) if length is None else int(length)
     if n_steps < 2:
         raise TubeConstructionError(f"a tube needs at least 2 steps, got length {n_steps}")
-    mean = _resample(mean, n_steps)
+    mean = resample(mean, n_steps)
 
     # Lines 8-11: re-align and interpolate (average of the samples matched to a step).
     aligned = np.empty((len(paths), n_steps, dim))

@@ -9,13 +9,12 @@ sample covariances of a tube pass it.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 
 import numpy as np
 
 from learner.demonstration import FloatArray
-from learner.errors import LearnerError, TubeError
-from learner.io.safe_json import clip_repr
+from learner.errors import TubeError
+from learner.io.safe_json import ErrorFactory, clip_repr
 
 __all__ = [
     "MIN_EIGENVALUE_RATIO",
@@ -75,9 +74,7 @@ def regularize_covariances(cov: FloatArray, floor: float) -> FloatArray:
     return sym.reshape(c.shape)
 
 
-def check_covariances(
-    cov: FloatArray, name: str, error: Callable[[str], LearnerError] = TubeError
-) -> None:
+def check_covariances(cov: FloatArray, name: str, error: ErrorFactory = TubeError) -> None:
     """Check a stack of covariances: finite, symmetric, positive definite and well conditioned.
 
     A matrix passes when it is finite, ``max|C - C^T| <= SYMMETRY_RTOL * max|C|``, and its

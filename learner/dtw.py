@@ -42,6 +42,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
+from learner.demonstration import FloatArray
 from learner.errors import LearnerError
 
 __all__ = [
@@ -55,7 +56,6 @@ __all__ = [
     "warm_up",
 ]
 
-FloatArray = NDArray[np.float64]
 
 Metric = Literal["euclidean", "sqeuclidean"]
 """Local cost: ``"euclidean"`` is the paper's ``|R_i - S_j|``; ``"sqeuclidean"`` is

@@ -6,6 +6,8 @@ demonstration name), so the CLI can print it as it is and exit non-zero.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 
 class LearnerError(Exception):
     """Root of every error raised by :mod:`learner`."""
@@ -83,6 +85,30 @@ class NormalizationError(LearnerError):
 
 class TubeConstructionError(LearnerError):
     """A tube cannot be made for the requested environment (missing object, too few demos)."""
+
+
+class UnknownLabel(LearnerError):
+    """A motion label was asked for that is not among the known ones.
+
+    The message is ``unknown {what} {label!r}; {known}: {available, comma-separated}``.
+
+    Args:
+        label: the label asked for.
+        available: the known labels.
+        what: how the message names a label, e.g. ``"motion label"``.
+        known: how the message names the known ones, e.g. ``"trained labels"``.
+
+    Attributes:
+        label: the label asked for.
+        available: the known labels, in the order given.
+    """
+
+    def __init__(
+        self, label: str, available: Sequence[str], *, what: str = "label", known: str = "available"
+    ) -> None:
+        self.label = label
+        self.available = list(available)
+        super().__init__(f"unknown {what} {label!r}; {known}: {', '.join(self.available)}")
 
 
 class DatasetError(LearnerError):

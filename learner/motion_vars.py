@@ -71,7 +71,7 @@ from typing import Any, Literal, cast
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from learner.demonstration import EFFECTOR, Demonstration
+from learner.demonstration import EFFECTOR, Demonstration, FloatArray
 from learner.errors import MotionVariableError
 from learner.keytimes import contact_at_keys, key_time_table
 from learner.rotations import quat_conjugate, quat_log, quat_mean, quat_multiply, wrap_angle
@@ -90,7 +90,6 @@ __all__ = [
     "variables_from_obj",
 ]
 
-FloatArray = NDArray[np.float64]
 
 Kind = Literal["abs", "relobj", "relmot"]
 Quantity = Literal["position", "orientation"]
@@ -133,8 +132,7 @@ class MotionVariable:
     @property
     def spread(self) -> float:
         """Largest standard deviation ``sqrt(max eig(cov))`` [data units or rad]."""
-        ev = np.linalg.eigvalsh(0.5 * (self.cov + self.cov.T))
-        return float(np.sqrt(max(float(ev[-1]), 0.0)))
+        return _spread(self.cov)
 
     def describe(self) -> str:
         """A short human-readable name, e.g. ``relobj(box) position @ key 1``."""
@@ -567,6 +565,7 @@ def _orientation_candidates(
 
 
 def _spread(cov: FloatArray) -> float:
+    """Largest standard deviation of a covariance, ``sqrt(max eig(cov))``."""
     ev = np.linalg.eigvalsh(0.5 * (cov + cov.T))
     return float(np.sqrt(max(float(ev[-1]), 0.0)))
 

@@ -47,13 +47,13 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 from scipy.cluster.hierarchy import fcluster, linkage
 from scipy.spatial.distance import squareform
 
-from learner.construction import DEFAULT_FLOOR_RATIO, PftBuild, build_pft
+from learner.construction import DEFAULT_FLOOR_RATIO, PftBuild, build_pft, resample
 from learner.covariance import regularize_covariances
-from learner.demonstration import Demonstration, Environment
+from learner.demonstration import Demonstration, Environment, FloatArray
 from learner.dtw import dtw
 from learner.errors import LearnerError, TubeConstructionError
 from learner.keytimes import key_time_table
@@ -76,7 +76,6 @@ __all__ = [
     "split_patterns",
 ]
 
-FloatArray = NDArray[np.float64]
 
 DEFAULT_GAP_RATIO = 2.0
 """Smallest ratio of consecutive single-linkage merge heights that splits a set."""
@@ -110,16 +109,6 @@ class PatternSplit:
         return len(self.groups)
 
 
-def _resample(path: FloatArray, n: int) -> FloatArray:
-    p = path.shape[0]
-    if p == 1:
-        return np.repeat(path, n, axis=0)
-    u = np.linspace(0.0, p - 1.0, n)
-    lo = np.minimum(np.floor(u).astype(np.intp), p - 2)
-    f = (u - lo)[:, None]
-    return np.asarray((1.0 - f) * path[lo] + f * path[lo + 1], dtype=np.float64)
-
-
 def pattern_distances(
     demos: Sequence[Demonstration],
     variables: Sequence[MotionVariable],
@@ -149,7 +138,7 @@ def pattern_distances(
     big_l = scene_scale(demos) if scale is None else float(scale)
     table = key_time_table(demos)
     k_count = table.shape[1]
-    own = [_resample(d.effector, points) for d in demos]
+    own = [resample(d.effector, points) for d in demos]
     for a in range(n):
         env = demos[a].initial_environment()
         rel = extract_relevant_states(env, variables)
@@ -163,7 +152,7 @@ def pattern_distances(
                 degenerate_tol=0.02 * big_l,
                 keys=[int(x) for x in table[b]],
             )
-            w = dtw(own[a], _resample(nb.effector, points))
+            w = dtw(own[a], resample(nb.effector, points))
             out[a, b] = w.cost / len(w) / big_l
     return np.asarray(0.5 * (out + out.T), dtype=np.float64)
 

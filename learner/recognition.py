@@ -44,7 +44,7 @@ from numpy.typing import ArrayLike, NDArray
 from learner.construction import DEFAULT_FLOOR_RATIO
 from learner.demonstration import Demonstration, Environment
 from learner.dtw import dtw
-from learner.errors import LearnerError
+from learner.errors import LearnerError, UnknownLabel
 from learner.keytimes import contact_at_keys, key_time_table, key_times
 from learner.motion_vars import (
     DEFAULT_ORIENTATION_THRESHOLD,
@@ -58,9 +58,15 @@ from learner.multimodel import DEFAULT_GAP_RATIO, make_multi_pft, split_patterns
 from learner.similar import extract_relevant_states
 from learner.tube import Tube
 
-__all__ = ["LabelModel", "Recognizer", "Score", "scene_key", "tube_log_likelihood"]
+__all__ = [
+    "LabelModel",
+    "Recognizer",
+    "Score",
+    "scene_key",
+    "structure_mismatch",
+    "tube_log_likelihood",
+]
 
-FloatArray = NDArray[np.float64]
 
 _LOG_2PI = float(np.log(2.0 * np.pi))
 
@@ -166,6 +172,36 @@ def scene_key(
     return tuple(parts)
 
 
+def structure_mismatch(model: LabelModel, demo: Demonstration, n_keys: int) -> str:
+    """Why a test cannot be a motion of a label, whatever its path; "" when it can be.
+
+    Args:
+        model: the label.
+        demo: the test demonstration.
+        n_keys: its number of key times.
+
+    Returns:
+        The reason: the label is unusable, or the test's number of key times, its contact at
+        the key times or its dimension differs from the label's demonstrations'; else "".
+    """
+    if model.error:
+        return f"label unusable: {model.error}"
+    if n_keys != model.n_keys:
+        return (
+            f"the test has {n_keys} key times (contact changes + first and last sample); "
+            f"{model.label!r} demonstrations have {model.n_keys}"
+        )
+    test_contact = np.asarray(demo.contact, dtype=np.int8)[key_times(demo)]
+    if not np.array_equal(test_contact, model.contact):
+        return (
+            f"contact at the key times is {test_contact.tolist()}; {model.label!r} "
+            f"demonstrations have {model.contact.tolist()}"
+        )
+    if demo.dim != model.demos[0].dim:
+        return f"the test is {demo.dim}-D, {model.label!r} is {model.demos[0].dim}-D"
+    return ""
+
+
 class Recognizer:
     """Scores test demonstrations against the tubes of every label of a training set.
 
@@ -262,10 +298,11 @@ class Recognizer:
             ``environment`` holds the relevant objects only (what the cache is keyed on).
 
         Raises:
-            LearnerError: unknown label, or the label itself is unusable.
+            UnknownLabel: ``label`` is not one of :attr:`labels`.
+            LearnerError: the label itself is unusable.
         """
         if label not in self.models:
-            raise LearnerError(f"unknown label {label!r}; labels: {self.labels}")
+            raise UnknownLabel(label, self.labels, known="labels")
         model = self.models[label]
         if model.error:
             raise LearnerError(model.error)
@@ -299,29 +336,9 @@ class Recognizer:
         return scene_key(model.label, model.variables, env, start)
 
     def _score_label(self, model: LabelModel, demo: Demonstration, n_keys: int) -> Score:
-        if model.error:
-            return Score(model.label, -np.inf, f"label unusable: {model.error}")
-        if n_keys != model.n_keys:
-            return Score(
-                model.label,
-                -np.inf,
-                f"the test has {n_keys} key times (contact changes + first and last sample); "
-                f"{model.label!r} demonstrations have {model.n_keys}",
-            )
-        test_contact = np.asarray(demo.contact, dtype=np.int8)[key_times(demo)]
-        if not np.array_equal(test_contact, model.contact):
-            return Score(
-                model.label,
-                -np.inf,
-                f"contact at the key times is {test_contact.tolist()}; {model.label!r} "
-                f"demonstrations have {model.contact.tolist()}",
-            )
-        if demo.dim != model.demos[0].dim:
-            return Score(
-                model.label,
-                -np.inf,
-                f"the test is {demo.dim}-D, {model.label!r} is {model.demos[0].dim}-D",
-            )
+        why = structure_mismatch(model, demo, n_keys)
+        if why:
+            return Score(model.label, -np.inf, why)
         start = demo.effector[0] if self.pin_start else None
         tubes = self.tubes(model.label, demo.initial_environment(), start)
         best = Score(model.label, -np.inf, "no tube could be made")

@@ -42,9 +42,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
-from learner.demonstration import Demonstration, Environment
+from learner.demonstration import Demonstration, Environment, FloatArray
 from learner.errors import TubeConstructionError
 from learner.keytimes import key_times
 from learner.motion_vars import MotionVariable
@@ -67,7 +67,6 @@ __all__ = [
     "similar_initial_condition_demos",
 ]
 
-FloatArray = NDArray[np.float64]
 
 DEFAULT_N_SIMILAR = 10
 """Default number of similarly initialised demonstrations a tube is made from."""

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from learner.errors import LearnerError
+from learner.errors import LearnerError, UnknownLabel
 from learner.experiments import gmm
 
 
@@ -144,7 +144,7 @@ def test_recognizer_models_reproduction_and_errors(small_recognizer):
     assert path.shape == mean.shape
     # GMR follows the aligned demonstrations' mean to within a fraction of the scene
     assert np.sqrt(np.mean(np.sum((path - mean) ** 2, axis=1))) < 0.5
-    with pytest.raises(gmm.UnknownLabel, match="'spin'; trained labels: to_bin, to_x"):
+    with pytest.raises(UnknownLabel, match="'spin'; trained labels: to_bin, to_x"):
         rec.models("spin", env)
     with pytest.raises(gmm.GMMError, match="1 pattern group"):
         rec.reproduce("to_bin", env, start, group=3)

@@ -62,12 +62,13 @@ from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from learner.construction import PftBuild, build_pft
+from learner.covariance import check_covariances
 from learner.demonstration import Demonstration, Environment, FloatArray
-from learner.errors import LearnerError
+from learner.errors import LearnerError, UnknownLabel
 from learner.keytimes import key_times
 from learner.motion_vars import DEFAULT_RELEVANCE, MotionVariable
 from learner.recognition import LabelModel as RecognizerModel
-from learner.recognition import Recognizer, Score, scene_key
+from learner.recognition import Recognizer, Score, scene_key, structure_mismatch
 
 __all__ = [
     "BICSelection",
@@ -77,7 +78,6 @@ __all__ = [
     "GMMRecognizer",
     "GaussianMixture",
     "GroupModel",
-    "UnknownLabel",
     "fit_gmm",
     "gmr",
     "select_gmm",
@@ -88,20 +88,6 @@ _LOG_2PI = float(np.log(2.0 * np.pi))
 
 class GMMError(LearnerError):
     """Invalid input to the GMM baseline (shapes, values, too little data)."""
-
-
-class UnknownLabel(GMMError):
-    """A label was asked for that the recogniser was not trained on.
-
-    Attributes:
-        label: the label asked for.
-        available: the trained labels.
-    """
-
-    def __init__(self, label: str, available: Sequence[str]) -> None:
-        self.label = label
-        self.available = sorted(available)
-        super().__init__(f"unknown label {label!r}; trained labels: {', '.join(self.available)}")
 
 
 def _as_data(x: ArrayLike, name: str = "x") -> FloatArray:
@@ -150,12 +136,8 @@ class GaussianMixture:
             raise GMMError("weights, means and covariances must be finite")
         if (w <= 0).any() or abs(w.sum() - 1.0) > 1e-8:
             raise GMMError(f"weights must be positive and sum to 1, got {w.tolist()}")
-        if not np.allclose(cov, np.swapaxes(cov, 1, 2), rtol=1e-9, atol=1e-12):
-            raise GMMError("covariances must be symmetric")
-        try:
-            chol = np.asarray(np.linalg.cholesky(cov), dtype=np.float64)
-        except np.linalg.LinAlgError as exc:
-            raise GMMError("a covariance is not positive definite") from exc
+        check_covariances(cov, "covariances", GMMError)
+        chol = np.asarray(np.linalg.cholesky(cov), dtype=np.float64)
         object.__setattr__(self, "weights", w)
         object.__setattr__(self, "means", mu)
         object.__setattr__(self, "covariances", cov)
@@ -638,7 +620,7 @@ class GMMRecognizer:
 
     def _label(self, label: str) -> RecognizerModel:
         if label not in self._models:
-            raise UnknownLabel(label, list(self._models))
+            raise UnknownLabel(label, sorted(self._models), known="trained labels")
         m = self._models[label]
         if m.error:
             raise GMMError(f"label {label!r} is unusable: {m.error}")
@@ -753,27 +735,9 @@ class GMMRecognizer:
         return gmr(model, s_all[:, None], 1)
 
     def _score_label(self, label: str, demo: Demonstration, n_keys: int) -> Score:
-        m = self._models[label]
-        if m.error:
-            return Score(label, -np.inf, f"label unusable: {m.error}")
-        if n_keys != m.n_keys:
-            return Score(
-                label,
-                -np.inf,
-                f"the test has {n_keys} key times (contact changes + first and last sample); "
-                f"{label!r} demonstrations have {m.n_keys}",
-            )
-        test_contact = np.asarray(demo.contact, dtype=np.int8)[key_times(demo)]
-        if not np.array_equal(test_contact, m.contact):
-            return Score(
-                label,
-                -np.inf,
-                f"contact at the key times is {test_contact.tolist()}; {label!r} "
-                f"demonstrations have {m.contact.tolist()}",
-            )
-        if demo.dim != m.demos[0].dim:
-            return Score(label, -np.inf, f"the test is {demo.dim}-D, {label!r} is "
-                                         f"{m.demos[0].dim}-D")  # fmt: skip
+        why = structure_mismatch(self._models[label], demo, n_keys)
+        if why:
+            return Score(label, -np.inf, why)
         start = demo.effector[0] if self.config.pin_start else None
         best = Score(label, -np.inf, "no model could be made")
         reasons = []

@@ -33,7 +33,6 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-from numpy.typing import NDArray
 
 from learner.demonstration import EFFECTOR, Demonstration, FloatArray
 from learner.errors import DemonstrationError
@@ -366,9 +365,7 @@ def read_demonstration(
     )
 
 
-def _to_numbers(
-    where: str, layout: _Layout, rows: list[list[str]], lines: list[int]
-) -> NDArray[np.float64]:
+def _to_numbers(where: str, layout: _Layout, rows: list[list[str]], lines: list[int]) -> FloatArray:
     """Convert the cells to floats, shape (n, columns); names the first cell that is not one."""
     try:
         return np.array(rows, dtype=np.float64)

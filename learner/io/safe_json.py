@@ -37,9 +37,8 @@ from collections.abc import Callable
 from typing import Any, TypeGuard
 
 import numpy as np
-from numpy.typing import NDArray
 
-FloatArray = NDArray[np.float64]
+from learner.demonstration import FloatArray
 
 ErrorFactory = Callable[[str], Exception]
 """Makes the exception to raise from a message (e.g. ``TubeError``)."""

@@ -37,7 +37,7 @@ from typing import Final
 import zenoh
 
 from learner.demonstration import Demonstration, Environment
-from learner.errors import LearnerError
+from learner.errors import LearnerError, UnknownLabel
 from learner.io.environment_file import environment_from_json, read_environment
 from learner.io.tube_file import tube_to_json
 from learner.motion_vars import MotionVariable
@@ -53,20 +53,6 @@ log = logging.getLogger("pft.learner")
 
 class ServiceError(PftError):
     """The learner service cannot start or answer (no sets, unknown label, ...)."""
-
-
-class UnknownLabel(ServiceError):
-    """A motion label is not among the demonstration sets.
-
-    Attributes:
-        label: the label asked for.
-        available: the labels of the demonstration sets.
-    """
-
-    def __init__(self, label: str, available: Sequence[str]) -> None:
-        self.label = label
-        self.available = list(available)
-        super().__init__(f"unknown motion label {label!r}; available: {', '.join(available)}")
 
 
 @dataclass(frozen=True)
@@ -155,7 +141,7 @@ class MotionModels:
         from learner.construction import make_pft
 
         if label not in self.sets:
-            raise UnknownLabel(label, self.labels)
+            raise UnknownLabel(label, self.labels, what="motion label")
         return make_pft(
             self.sets[label], env, self.variables[label], scale=self.scales[label], label=label
         )
@@ -206,7 +192,7 @@ class LearnerService:
             self.label = models.labels[0]
         else:
             if settings.label not in models.sets:
-                raise UnknownLabel(settings.label, models.labels)
+                raise UnknownLabel(settings.label, models.labels, what="motion label")
             self.label = settings.label
         self.environment: Environment | None = None
         self.tube: Tube | None = None
