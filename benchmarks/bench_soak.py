@@ -25,13 +25,12 @@ grow by more than :data:`GROWTH_LIMIT` after the first minute; the growth from t
 after the first tube switch (the start of the second repetition, past the first minute) is
 reported too.
 
-What the first minute holds: the daemon's start, the first tube (52 MiB when it arrives: the
-MPC executor and its solver are built) and the first repetition of the task; the first tube
-switch comes after it, past the baseline, so whatever a switch costs counts as growth. With
-Zenoh's shared memory on, that switch cost 19.4 MiB (the sender's 16 MiB pool, its 1.25 MiB
-metadata segment and 2 MiB of buffers, mapped into the daemon at the second tube payload and
-never unmapped); it is off on the bus (:func:`pft.bus.bus_defaults`), and the
-shared-memory figure shows it stays at 0.
+The first minute holds the daemon's start, the first tube and the first repetition of the
+task; the first tube switch comes after it, past the baseline, so whatever a switch costs
+counts as growth. Why that matters (what a switch cost with Zenoh's shared memory on):
+``docs/bus.md``.
+
+The processes are started and stopped by :mod:`pft.launcher` (logs in a temporary folder).
 
     python -m benchmarks bench_soak                        # ten minutes (make bench)
     PFT_SOAK_SECONDS=120 python -m benchmarks bench_soak   # a quick look
@@ -43,22 +42,20 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import signal
-import subprocess
-import sys
 import tempfile
 import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any, Final
+from typing import Any, Final
 
 import numpy as np
 import zenoh
 
 from benchmarks.common import print_table, write_json
 from pft import bus, codec
+from pft.launcher import STOP_TIMEOUT, LoopbackSystem
 
 DEFAULT_SECONDS: Final = 600.0
 """Duration of the soak [s] (``PFT_SOAK_SECONDS`` overrides it)."""
@@ -103,38 +100,6 @@ def _rss_kib(pid: int) -> int:
             if line.startswith("VmRSS:"):
                 return int(line.split()[1])
     raise RuntimeError(f"no VmRSS for process {pid}")
-
-
-def _client(port: int) -> list[str]:
-    return [
-        "--mode",
-        "client",
-        "--connect",
-        f"tcp/127.0.0.1:{port}",
-        "--no-multicast",
-        "--connect-timeout",
-        "20",
-        "--log-level",
-        "WARNING",
-    ]
-
-
-def _start(argv: list[str], log: IO[bytes]) -> subprocess.Popen[bytes]:
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    return subprocess.Popen(
-        argv, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env
-    )
-
-
-def _stop(proc: subprocess.Popen[bytes] | None) -> None:
-    if proc is None or proc.poll() is not None:
-        return
-    proc.send_signal(signal.SIGTERM)
-    try:
-        proc.wait(timeout=10)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
 
 
 def _scene(folder: Path) -> tuple[Path, list[tuple[str, bytes]]]:
@@ -200,78 +165,63 @@ def _status_after(
 def _soak(seconds: float, folder: Path) -> dict[str, Any]:
     env_path, tubes = _scene(folder)
     keys = bus.Keys(ROBOT)
-    port = bus.free_tcp_port()
     watch = _Watch()
     repetitions: list[dict[str, Any]] = []
-    logs = {name: open(folder / f"{name}.log", "wb") for name in ("executor", "sim")}
-    daemon: subprocess.Popen[bytes] | None = None
-    sim: subprocess.Popen[bytes] | None = None
+    quiet = ("--log-level", "WARNING")
 
-    try:
-        with bus.open_session(bus.loopback(port, mode="router", listen=True)) as session:
-            subs = [
-                session.declare_subscriber(keys.status, watch.on_status),
-                session.declare_subscriber(keys.command, watch.on_command),
-            ]
-            daemon = _start(
-                [sys.executable, "-m", "pft", "executor", *_client(port)], logs["executor"]
+    with LoopbackSystem(folder, connect_timeout=20.0) as system:
+        session = system.session
+        subs = [
+            session.declare_subscriber(keys.status, watch.on_status),
+            session.declare_subscriber(keys.command, watch.on_command),
+        ]
+        system.start("executor", system.client("executor", *quiet))
+        system.wait_alive(["executor"], timeout=60.0, robot=ROBOT)
+        t0 = time.monotonic()
+        sampler = _Sampler(system.pid("executor"), t0)
+        end = t0 + seconds
+        k = 0
+        while time.monotonic() < end:
+            tube_id, payload = tubes[k % 2]
+            start = time.monotonic()
+            system.start("sim", system.client("sim", "--environment", str(env_path), *quiet))
+            # the daemon answers the new robot (its clock starts again at 0) ...
+            fresh = _status_after(
+                watch, start, lambda m: m.status.mode != "decelerating" and m.status.stamp < 2.0
             )
-            if bus.wait_alive(session, ROBOT, ["executor"], timeout=60.0):
-                raise RuntimeError("the executor daemon did not come up")
-            t0 = time.monotonic()
-            sampler = _Sampler(daemon.pid, t0)
-            end = t0 + seconds
-            k = 0
-            while time.monotonic() < end:
-                tube_id, payload = tubes[k % 2]
-                start = time.monotonic()
-                sim = _start(
-                    [
-                        sys.executable, "-m", "pft", "sim",
-                        "--environment", str(env_path), *_client(port),
-                    ],
-                    logs["sim"],
-                )  # fmt: skip
-                # the daemon answers the new robot (its clock starts again at 0) ...
-                fresh = _status_after(
-                    watch, start, lambda m: m.status.mode != "decelerating" and m.status.stamp < 2.0
-                )
-                if not sampler.wait_until(fresh, min(end, start + 60.0)):
-                    break
-                session.put(keys.tube, payload)  # ... then the tube, as the learner sends it
-                begun = time.monotonic()
+            if not sampler.wait_until(fresh, min(end, start + 60.0)):
+                break
+            session.put(keys.tube, payload)  # ... then the tube, as the learner sends it
+            begun = time.monotonic()
 
-                def is_done(m: codec.StatusMessage, i: str = tube_id) -> bool:
-                    s = m.status
-                    return s.tube_id == i and s.mode == "done" and not s.gripper_closed
+            def is_done(m: codec.StatusMessage, i: str = tube_id) -> bool:
+                s = m.status
+                return s.tube_id == i and s.mode == "done" and not s.gripper_closed
 
-                done = _status_after(watch, begun, is_done)
-                completed = sampler.wait_until(done, min(end, begun + REPETITION_LIMIT))
-                finished = time.monotonic()
-                newest = watch.newest()
-                sim_time = codec.decode_status(newest[1]).status.stamp if newest else 0.0
-                _stop(sim)
-                repetitions.append(
-                    {
-                        "tube": tube_id,
-                        "start_s": begun - t0,
-                        "end_s": finished - t0,
-                        "completed": completed,
-                        "sim_time_s": sim_time,
-                    }
-                )
-                k += 1
-            sampler.poll()
-            shm_kib = bus.shared_memory_kib(daemon.pid)
-            elapsed = time.monotonic() - t0
-            for sub in subs:
-                sub.undeclare()
-    finally:
-        _stop(sim)
-        _stop(daemon)
-        for f in logs.values():
-            f.close()
-    result = _figures(watch, sampler.samples, repetitions, t0, elapsed, daemon.returncode)
+            done = _status_after(watch, begun, is_done)
+            completed = sampler.wait_until(done, min(end, begun + REPETITION_LIMIT))
+            finished = time.monotonic()
+            newest = watch.newest()
+            sim_time = codec.decode_status(newest[1]).status.stamp if newest else 0.0
+            system.stop("sim", check=False)
+            repetitions.append(
+                {
+                    "tube": tube_id,
+                    "start_s": begun - t0,
+                    "end_s": finished - t0,
+                    "completed": completed,
+                    "sim_time_s": sim_time,
+                }
+            )
+            k += 1
+        sampler.poll()
+        shm_kib = bus.shared_memory_kib(system.pid("executor"))
+        elapsed = time.monotonic() - t0
+        for sub in subs:
+            sub.undeclare()
+        stopped = system.stop_all(timeout=STOP_TIMEOUT)
+    exit_code = stopped["executor"].code
+    result = _figures(watch, sampler.samples, repetitions, t0, elapsed, exit_code)
     result["memory"]["shared_memory_kib"] = shm_kib
     return result
 

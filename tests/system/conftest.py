@@ -1,10 +1,12 @@
-"""Fixtures of the system tests: the processes of :mod:`processes`, and their failure report."""
+"""Fixtures of the system tests: the processes of :mod:`pft.launcher`, and their failure report."""
 
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from processes import LoopbackSystem, Processes, annotate
+from processes import annotate
+
+from pft.launcher import LoopbackSystem, Processes
 
 _PROCESSES = pytest.StashKey[Processes]()
 

@@ -1,8 +1,8 @@
-"""Fault injection for the tests of the running system (``tests/test_faults*.py``,
-``tests/test_garbage*.py``) and what they share.
+"""Fault injection for the tests of the running system (``tests/system/test_faults*.py``,
+``tests/system/test_garbage.py``) and what they share.
 
-Imported by the tests (pytest puts ``tests/`` on ``sys.path``), whose processes run in the
-``system`` fixture or a :class:`processes.Processes` set (``tests/system/processes.py``):
+Imported by the tests (pytest puts ``tests/system/`` on ``sys.path``), whose processes run in
+the ``system`` fixture or a :class:`pft.launcher.Processes` set:
 
 - :func:`sim_argv`, :func:`executor_argv`, :func:`helper`: the command lines of the simulated
   robot, the executor daemon and this file's helpers, as clients of the test's router.
@@ -52,14 +52,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import processes
 import zenoh
 
 from executor.state import Command, RobotState, Status
-from pft import bus, codec
+from pft import bus, codec, launcher
 
 HERE = Path(__file__).resolve()
-ROBOT = processes.ROBOT
+ROBOT = launcher.ROBOT
 KEYS = bus.Keys(ROBOT)
 RAW = "raw"
 """Zenoh namespace of the simulated robot behind the relay."""
@@ -234,15 +233,15 @@ def write_scene(root: Path, seed: int = 1, env_seed: int = 5) -> Scene:
 
 def sim_argv(port: int, scene: Scene, *extra: str, config: Path | None = None) -> list[str]:
     """``pft sim`` of the scene, a client of the router on ``port`` (``config`` read first)."""
-    return processes.pft(
+    return launcher.pft_command(
         "sim", "--environment", str(scene.env_path), "--log-level", "WARNING", *extra,
-        *processes.client_args(port, CONNECT_TIMEOUT, config),
+        *launcher.client_args(port, CONNECT_TIMEOUT, config),
     )  # fmt: skip
 
 
 def executor_argv(port: int, *extra: str) -> list[str]:
     """``pft executor``, a client of the router on ``port``."""
-    return processes.pft("executor", *extra, *processes.client_args(port, CONNECT_TIMEOUT))
+    return launcher.pft_command("executor", *extra, *launcher.client_args(port, CONNECT_TIMEOUT))
 
 
 def serve_tube(session: zenoh.Session, payload: bytes) -> zenoh.Queryable[Any]:

@@ -13,11 +13,10 @@ import itertools
 import time
 
 import faultnet as fn
-import processes
 import pytest
 
 import robot_models
-from pft import bus
+from pft import bus, launcher
 
 
 @pytest.fixture(scope="module")
@@ -28,9 +27,9 @@ def scene(tmp_path_factory):
 @pytest.mark.slow
 def test_learner_killed_mid_task_the_executor_finishes_and_reports_it_gone(scene, system):
     robot = robot_models.load("athlete")
-    learner = processes.pft(
+    learner = launcher.pft_command(
         "learner", "--demos", str(scene.demos), "--environment", str(scene.env_path),
-        "--no-progress", *processes.client_args(system.port, fn.CONNECT_TIMEOUT),
+        "--no-progress", *launcher.client_args(system.port, fn.CONNECT_TIMEOUT),
     )  # fmt: skip
     session = system.session
     rec = fn.Recorder(session)

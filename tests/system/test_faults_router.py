@@ -15,11 +15,10 @@ import time
 
 import faultnet as fn
 import numpy as np
-import processes
 import pytest
 
 import robot_models
-from pft import bus
+from pft import bus, launcher
 
 OUTAGE = 1.0
 """Seconds between the router's crash and its restart."""
@@ -33,14 +32,14 @@ def scene(tmp_path_factory):
 def test_router_restart_reconnects_and_resumes_without_a_jump(scene, tmp_path):
     robot = robot_models.load("athlete")
     port = bus.free_tcp_port()
-    router = processes.pft("router", "--listen", f"tcp/127.0.0.1:{port}", "--no-multicast")
+    router = launcher.pft_command("router", "--listen", f"tcp/127.0.0.1:{port}", "--no-multicast")
     options = bus.BusOptions(
         mode="client",
         connect=(f"tcp/127.0.0.1:{port}",),
         multicast=False,
         connect_timeout=fn.CONNECT_TIMEOUT,
     )
-    with processes.Processes(tmp_path / "logs") as procs:
+    with launcher.Processes(tmp_path / "logs") as procs:
         procs.start("router", router)
         with bus.open_session(options) as session:
             rec = fn.Recorder(session, states=True)

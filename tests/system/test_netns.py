@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from processes import pft
 
 from learner.io.environment_file import write_environment
+from pft.launcher import pft_command
 from pft.sim import box_task
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -49,7 +49,7 @@ class Lab:
     """Four host namespaces and a router namespace joined by veth pairs.
 
     Args:
-        procs: the processes of the test (:class:`processes.Processes`), run on the hosts.
+        procs: the processes of the test (:class:`pft.launcher.Processes`), run on the hosts.
     """
 
     def __init__(self, procs):
@@ -112,7 +112,7 @@ def start_router(lab):
 
 def start_learner(lab, root):
     """``pft learner`` of the demonstrations ``root/demos`` for ``root/env.json``."""
-    argv = pft(
+    argv = pft_command(
         "learner", "--demos", str(root / "demos"), "--environment", str(root / "env.json"),
         "--no-progress", *host_bus(lab, "learner", "learner"),
     )  # fmt: skip
@@ -166,7 +166,7 @@ def test_the_task_across_three_hosts(lab, tmp_path):
     env = box_task.random_environment(np.random.default_rng([3, 17]))
     write_environment(tmp_path / "env.json", env)
     start_router(lab)
-    demo = pft(
+    demo = pft_command(
         "demo", "--external", "--out", str(tmp_path / "out"), "--no-progress",
         "--timeout", "100", *host_bus(lab, "operator", "executor"),
     )  # fmt: skip
@@ -174,12 +174,12 @@ def test_the_task_across_three_hosts(lab, tmp_path):
     lab.procs.wait_for_output("demo", "demo: watching\n", timeout=60)
     assert "demo: watching" in lab.procs.output("demo").splitlines()
     start_learner(lab, tmp_path)
-    sim = pft(
+    sim = pft_command(
         "sim", "--environment", str(tmp_path / "env.json"), "--time-scale", "2.5",
         "--lockstep", *host_bus(lab, "robot", "robot"),
     )  # fmt: skip
     lab.run("robot", "robot", sim)
-    lab.run("executor", "executor", pft("executor", *host_bus(lab, "executor", "executor")))
+    lab.run("executor", "executor", pft_command("executor", *host_bus(lab, "executor", "executor")))
     assert lab.procs.wait_exit("demo", timeout=150) == 0
     report = json.loads((tmp_path / "out" / "report.json").read_text())
     assert report["success"] is True

@@ -20,10 +20,10 @@ import time
 import faultnet as fn
 import pytest
 import zenoh
-from processes import LoopbackSystem
 
 import robot_models
 from pft import bus
+from pft.launcher import LoopbackSystem
 
 LIMIT = 64 * 1024 * 1024
 """The test router's receive limit [bytes]."""
