@@ -6,7 +6,8 @@ import argparse
 from pathlib import Path
 
 from pft import bus
-from pft.demo import DemoSettings, run_demo, summary_lines
+from pft.demo import DemoSettings, run_demo
+from pft.demo_report import summary_lines
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
