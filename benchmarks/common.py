@@ -16,6 +16,9 @@ from typing import Any
 
 import numpy as np
 
+PROJECT_ROOT = Path(__file__).resolve().parents[1]
+"""The project's folder (benchmarks run from it)."""
+
 
 def time_calls(fn: Callable[[], object], repeat: int, warmup: int = 3) -> np.ndarray:
     """Call ``fn`` ``warmup`` times untimed, then ``repeat`` times; return seconds per call."""
