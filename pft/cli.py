@@ -1,9 +1,15 @@
-"""The ``pft`` command line: one entry point, one module per subcommand.
+"""The ``pft`` command line: the entry point of the running system, one module per subcommand.
 
-Every subcommand lives in its own module exposing ``add_arguments(parser)`` and
-``run(args) -> int``; modules are imported only when their subcommand runs, so ``pft --help``
-stays fast and a subcommand's heavy imports (Pinocchio, CasADi, Zenoh) cost nothing elsewhere.
-Errors of the project's own packages are printed as one line and give exit status 2.
+Installed as the ``pft`` script (``pft.cli:main``) and run by ``python -m pft`` (which is how
+:mod:`pft.launcher` starts the services). Every subcommand lives in its own module of
+:mod:`pft.commands` exposing ``add_arguments(parser)`` and ``run(args) -> int``; modules are
+imported only when their subcommand runs, so ``pft --help`` stays fast and a subcommand's heavy
+imports (Pinocchio, CasADi, Zenoh) cost nothing elsewhere.
+
+An error under one of the project's four roots (:class:`learner.errors.LearnerError`,
+:class:`executor.errors.ExecutorError`, :class:`robot_models.errors.RobotModelError`,
+:class:`pft.errors.PftError`) is printed as one line, ``pft COMMAND: error: MESSAGE``, and
+gives exit status 2; an interrupt (Ctrl-C) gives 130.
 """
 
 from __future__ import annotations
@@ -38,14 +44,24 @@ class _Command(Protocol):
     def run(self, args: argparse.Namespace) -> int: ...
 
 
+PROJECT_ERRORS: tuple[tuple[str, str], ...] = (
+    ("learner.errors", "LearnerError"),
+    ("executor.errors", "ExecutorError"),
+    ("robot_models.errors", "RobotModelError"),
+    ("pft.errors", "PftError"),
+)
+"""(module, class) of the root exception of each of the project's four packages."""
+
+
 def _project_errors() -> tuple[type[BaseException], ...]:
+    """The root exceptions of :data:`PROJECT_ERRORS`, imported when an error is to be caught.
+
+    Importing ``learner`` or ``executor`` costs a noticeable fraction of a second, so the
+    ``except`` clause calls this only once an exception propagates; a package that fails to
+    import is left out rather than masking the error being handled.
+    """
     errors: list[type[BaseException]] = []
-    for module, name in (
-        ("learner.errors", "LearnerError"),
-        ("robot_models.errors", "RobotModelError"),
-        ("executor.errors", "ExecutorError"),
-        ("pft.errors", "PftError"),
-    ):
+    for module, name in PROJECT_ERRORS:
         try:
             errors.append(getattr(importlib.import_module(module), name))
         except (ImportError, AttributeError):

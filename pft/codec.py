@@ -8,7 +8,7 @@ dashboards and carries strings, so it is JSON.
 
 Every decoder checks the layout (magic, version, sizes), the finiteness of every number and,
 when the caller knows the robot, the vector lengths; a bad payload raises :class:`CodecError`
-(a subclass of :class:`executor.errors.ExecutorError`) naming the payload and the field.
+(a subclass of :class:`pft.errors.PftError`) naming the payload and the field.
 
 **State** ``pft.state/1`` (Zenoh encoding ``application/octet-stream;pft.state/1``)::
 
