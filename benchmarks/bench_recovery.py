@@ -1,9 +1,10 @@
 """The disturbance-recovery harness at scale: the box-to-platform task on ATHLETE, pushed.
 
 Runs :func:`pft.recovery.run` (the same code as ``pft recovery``) for
-``PFT_RECOVERY_TRIALS`` trials (default 200, the issue's figure) on ``PFT_RECOVERY_JOBS``
-worker processes (default: all cores), prints one row per push size class, the targets, and
-the wall time, and writes everything to ``bench_out/bench_recovery.json``.
+``PFT_RECOVERY_TRIALS`` trials (default 200, the run the harness's targets are set for) on
+``PFT_RECOVERY_JOBS`` worker processes (default: all cores), prints one row per push size
+class, the targets (:data:`pft.recovery.TARGETS`), and the wall time, and writes everything to
+``bench_out/bench_recovery.json``.
 
     python -m benchmarks bench_recovery
     PFT_RECOVERY_TRIALS=20 python -m benchmarks bench_recovery      # a quick look

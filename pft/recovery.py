@@ -1,48 +1,32 @@
 """The disturbance-recovery harness: the box-to-platform task, pushed at random, many times.
 
-One *trial* (:func:`run_trial`):
+:func:`run` runs :attr:`RecoveryConfig.trials` trials (:func:`run_trial`, in worker processes
+when :attr:`RecoveryConfig.jobs` > 1); :func:`summarize` groups their measures
+(:class:`TrialResult`) by push size class or push kind, :func:`check_targets` compares them
+with the harness's targets (:data:`TARGETS`) and :func:`report` is the JSON report of a run.
+``pft recovery`` and ``benchmarks/bench_recovery.py`` run it.
 
-1. a new random scene within the robot's reach (:func:`pft.sim.box_task.random_environment`);
-2. the tube learned for it from the seed's demonstrations (:func:`learner.construction.learn_pft`;
-   the demonstrations are generated once per seed, :func:`pft.sim.box_task.generate`);
-3. the simulated plant (:class:`pft.sim.plant.Plant`) at the robot's task configuration, with
-   the box and the platform of the scene, and the executor
-   (:class:`executor.controller.Executor`) closing the loop every ``ExecutorConfig.dt``;
-4. at most one push, of a size class drawn at random (:data:`SIZE_CLASSES`: ``none``,
-   ``small``, ``medium``, ``large``), of a kind drawn at random (a joint impulse on tool-limb
-   joints, a force on the tool, a push on the chassis; the arm has no chassis, and the
-   ``large`` class has no chassis push, :data:`LARGE_KINDS`), in a random
-   direction, at a random point of the tube (progress drawn in :attr:`RecoveryConfig.push_window`
-   while the executor is tracking);
-5. the trial ends when the executor reports ``done`` with the gripper open, or at
-   :attr:`RecoveryConfig.timeout_factor` times the tube's duration (plus the approach).
+One trial: a new random scene within the robot's reach; the tube learned for it from the seed's
+demonstrations; the simulated plant (:class:`pft.sim.plant.Plant`) at the robot's task
+configuration with the scene's box and platform, and the executor
+(:class:`executor.controller.Executor`) closing the loop every ``ExecutorConfig.dt``; at most
+one push, of a random size class (:data:`SIZE_CLASSES`) and kind (:data:`KINDS`), in a random
+direction, starting at a random progress along the tube (:attr:`RecoveryConfig.push_window`).
+The trial ends when the executor reports ``done`` with the gripper open, or at
+:attr:`RecoveryConfig.timeout_factor` times the tube's duration plus
+:attr:`RecoveryConfig.timeout_margin`.
 
-**Push sizes.** A size class is a target Mahalanobis distance of the tool from the tube at the
-stopped clock, drawn uniformly in the class's range. The push is applied in slices of
-:attr:`RecoveryConfig.push_slice` (a force or chassis push of that duration; an impulse at the
-start of each slice) until the executor's measured distance reaches the target or
-:attr:`RecoveryConfig.max_push_time` has passed. Slice magnitudes make the pushed joints move at
-about their velocity limits: a tool force whose admittance rate is
-:attr:`RecoveryConfig.force_factor` times the most affected joint's velocity limit; impulses of
-``v_max`` on one to three tool-limb joints (on all of them in the ``large`` class), each in the
-sense that moves the tool along the push's random direction, leaving out of a slice a joint
-that it would carry past a position limit before its servo could stop it (a real joint's hard
-stop would take that push, :func:`impulse_overruns`); a horizontal chassis velocity
-whose stance-leg rates reach :attr:`RecoveryConfig.chassis_factor` (one half) of the most loaded
-leg joint's velocity limit (0.16-0.18 m/s for ATHLETE): the push's leg rates and the executor's
-add up, and a leg joint driven to its velocity limit can no longer keep its wheel still. The
-tube's boundary is at ``sqrt(chi2_3(alpha))`` (2.80 for alpha = 0.95); the ``large`` class starts at
-that plus 3, so its pushes throw the tool at least three standard deviations outside the tube.
-These are full-strength slices (the ``large`` class); ``small`` and ``medium`` ones are scaled
-down by :data:`PUSH_STRENGTH`. The peak distance each push reached is measured and reported.
+The harness's targets, over all the trials of a run (200 by default):
 
-**Measures per trial.** The push's peak Mahalanobis distance; whether and when the tool was
-back inside the tube after the push ended (``recovered``, ``recovery_time``); ticks outside the
-tube while undisturbed (before any push, approach excluded); the largest joint-limit excess of
-the plant's joints and of the commands; the largest stance-wheel drift; ticks the executor spent
-``decelerating`` (a failed or late solve it handled) and exceptions it raised (unhandled); the
-box's final state. :func:`summarize` groups them by size class; :func:`check_targets` compares
-them with the issue's targets (:data:`TARGETS`).
+- recovered within :data:`RECOVERY_HORIZON` (2 s) of the push's end: at least 99 % of the
+  trials (a trial without a push counts as recovered);
+- joint-limit excess of the plant's joints and of the commands: at most 1e-6 rad;
+- stance-wheel drift: at most 5 mm;
+- unhandled failures (an exception raised by the executor): none;
+- box on the platform at the end: at least 98 % of the trials;
+- no tick outside the tube before a push (``undisturbed_inside``).
+
+How pushes are sized, what a trial measures and why: ``docs/recovery.md``.
 """
 
 from __future__ import annotations
@@ -78,19 +62,16 @@ SIZE_CLASSES: Final[dict[str, tuple[float, float]]] = {
 """Target Mahalanobis distance range of each push size class (``none``: no push)."""
 
 PUSH_STRENGTH: Final[dict[str, float]] = {"none": 0.0, "small": 0.3, "medium": 0.6, "large": 1.0}
-"""Slice magnitude of each size class, as a fraction of the full slice (see the module
-docstring): a weaker push reaches a smaller target with less overshoot once it stops (the
-pushed joints still have to brake within their acceleration limits)."""
+"""Slice magnitude of each size class, as a fraction of the full slice (:class:`_Pusher`; why
+the smaller classes push more weakly: ``docs/recovery.md``)."""
 
 KINDS: Final = ("joint_impulse", "tool_force", "chassis_push")
 """Push kinds drawn by the harness (``chassis_push`` only for a floating base)."""
 
 LARGE_KINDS: Final = ("joint_impulse", "tool_force")
-"""Push kinds of the ``large`` class. A chassis push is carried by the stance legs, and the
-executor holds the tool in the tube with the arm while the chassis moves: on ATHLETE a chassis
-push at 90 % of the legs' speed (0.32 m/s) for 2 s moved the chassis 0.49 m and the tool only
-to a Mahalanobis distance of 2.3 (seed 1, trial 0). It cannot throw the tool three standard
-deviations out, so it is drawn in the ``small`` and ``medium`` classes only."""
+"""Push kinds of the ``large`` class: no chassis push, which is drawn in the ``small`` and
+``medium`` classes only (it cannot throw the tool three standard deviations out of the tube:
+``docs/recovery.md``)."""
 
 TARGETS: Final[dict[str, float]] = {
     "recovered_within_2s": 0.99,
@@ -99,7 +80,10 @@ TARGETS: Final[dict[str, float]] = {
     "unhandled_failures": 0,
     "box_on_platform": 0.98,
 }
-"""The issue's targets for a 200-trial run."""
+"""The harness's targets for a run (the module docstring), compared with the ``"all"`` row
+of :func:`summarize` by :func:`check_targets`: ``recovered_within_2s`` and ``box_on_platform``
+are the least fractions of trials, ``max_limit_excess`` [rad], ``max_wheel_drift`` [m] and
+``unhandled_failures`` (a count) the most allowed."""
 
 SIMULATION_DEADLINE_MS = 1000.0
 """The executor's tick deadline in the harness [ms] (it runs in simulated time, see
@@ -377,9 +361,7 @@ class _Pusher:
 
     A slice leaves out a joint that its impulse would carry past a position limit before the
     servo could stop it (:func:`impulse_overruns`): on a real robot that joint meets its hard
-    stop, which the plant does not model (so that any excess the executor causes shows). On the
-    Panda, seed 0, trial 110, twenty slices of 1.57 rad/s on panda_joint6 walked it 0.19 rad
-    past its limit while every command stayed within the limits.
+    stop, which the plant does not model (why: ``docs/recovery.md``).
     """
 
     def __init__(

@@ -1,9 +1,9 @@
 """``pft recovery``: the disturbance-recovery harness (see :mod:`pft.recovery`).
 
 Runs the box-to-platform task ``--trials`` times with random pushes, prints one table row per
-push size class and whether the issue's targets are met, and writes the full report as JSON
-(``--json``, written atomically). The exit status is 0 after a completed run; with ``--check``
-it is 1 when a target is missed.
+push size class and whether each of the harness's targets (:data:`pft.recovery.TARGETS`) is
+met, and writes the full report as JSON (``--json``, written atomically). The exit status is 0
+after a completed run; with ``--check`` it is 1 when a target is missed.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--json", type=Path, default=None, metavar="FILE", help="JSON report")
     parser.add_argument(
-        "--check", action="store_true", help="exit 1 when a target of the issue is missed"
+        "--check", action="store_true", help="exit 1 when a target of the harness is missed"
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
 
