@@ -84,7 +84,7 @@ def test_tube_flood_is_rate_limited_and_the_control_rate_holds(scene, system, tm
     late = sorted(m.extra["daemon_ms"] for m in during if "daemon_ms" in m.extra)
     p99 = late[int(0.99 * (len(late) - 1))]
     assert min(hz) >= 45, hz
-    # The issue asks that the control rate holds. The daemon answers the newest state, so a
+    # The control rate must hold through the flood. The daemon answers the newest state, so a
     # tick later than a period lowers the rate only when it takes two (a state is skipped);
     # this test demanded one period at p99, which the flood's own load (172 MB/s of tubes over
     # loopback TCP, two cores) passed now and then with nothing else running (p99 9-21 ms,
