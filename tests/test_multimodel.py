@@ -1,17 +1,13 @@
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from learner.construction import DEFAULT_FLOOR_RATIO, build_pft
 from learner.demonstration import EFFECTOR, Demonstration, Environment
 from learner.errors import TubeConstructionError
-from learner.io.lasa import read_lasa
+from learner.io.lasa import lasa_file, read_lasa
 from learner.motion_vars import identify_motion_variables, scene_scale
 from learner.multimodel import make_multi_pft, nearest_group, pattern_distances, split_patterns
 from learner.recognition import Recognizer
-
-LASA = Path(__file__).resolve().parents[1].parent / "shared/datasets/lasa"
 
 
 def arc(name, start, bow, n, rng, label="mixed"):
@@ -58,7 +54,7 @@ def test_one_pattern_stays_whole():
 
 
 def test_lasa_multi_models_splits_into_its_three_patterns():
-    demos = read_lasa(LASA / "Multi_Models_1.mat")
+    demos = read_lasa(lasa_file("Multi_Models_1"))
     split = split_patterns(demos, identify_motion_variables(demos))
     assert split.groups == [[0, 1, 2], [3, 4], [5, 6]]
     assert split.ratio > split.gap_ratio == 2.0
@@ -66,7 +62,7 @@ def test_lasa_multi_models_splits_into_its_three_patterns():
 
 @pytest.mark.parametrize("shape", ["CShape", "Leaf_1"])
 def test_lasa_single_shapes_stay_whole(shape):
-    demos = read_lasa(LASA / f"{shape}.mat")
+    demos = read_lasa(lasa_file(shape))
     split = split_patterns(demos, identify_motion_variables(demos))
     assert split.n_groups == 1
     assert split.ratio < 2.0
