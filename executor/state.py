@@ -19,6 +19,8 @@ from typing import Any, Final, Literal
 import numpy as np
 
 from executor.errors import StateError
+from executor.structure import RobotStructure
+from executor.tube import nonfinite_indices
 from robot_models import FloatArray
 
 Mode = Literal["idle", "approach", "tracking", "recovering", "done", "decelerating", "unreachable"]
@@ -66,8 +68,9 @@ class RobotState:
         v: Pinocchio velocity, shape (nv,): for a floating base the base twist (linear [m/s],
             angular [rad/s]) in the base frame, then the joint velocities [rad/s].
 
-    Shapes against a given robot, finiteness and the quaternion's norm are checked by the
-    executor (:meth:`executor.controller.Executor.step`), which knows the model.
+    Shapes against a given robot, finiteness and the quaternion's norm are checked by
+    :func:`check_state` (every :meth:`executor.controller.Executor.step`), which knows the
+    model.
     """
 
     stamp: float
@@ -80,6 +83,48 @@ class RobotState:
         object.__setattr__(self, "stamp", float(self.stamp))
         object.__setattr__(self, "q", _frozen_vector(self.q, "q"))
         object.__setattr__(self, "v", _frozen_vector(self.v, "v"))
+
+
+QUATERNION_TOL = 1e-3
+"""Largest accepted | |base quaternion| - 1 | of a measured state (renormalised below it)."""
+
+
+def check_state(
+    state: RobotState, structure: RobotStructure, robot: str
+) -> tuple[FloatArray, FloatArray]:
+    """A measured state checked against a robot: writable copies of ``q`` and ``v``.
+
+    Args:
+        state: the state.
+        structure: the robot's structure (``nq``, ``nv``, whether the base floats).
+        robot: the robot's name (for the messages).
+
+    Returns:
+        ``(q (nq,), v (nv,))``, the base quaternion renormalised.
+
+    Raises:
+        StateError: for a state of the wrong size, with NaN or infinite numbers, or with a
+            base quaternion farther than :data:`QUATERNION_TOL` from unit norm.
+    """
+    s = structure
+    q = np.array(state.q, dtype=np.float64)
+    v = np.array(state.v, dtype=np.float64)
+    if q.shape != (s.nq,):
+        raise StateError("q", f"has shape {q.shape}, expected ({s.nq},) for {robot}")
+    if v.shape != (s.nv,):
+        raise StateError("v", f"has shape {v.shape}, expected ({s.nv},) for {robot}")
+    for arr, name in ((q, "q"), (v, "v")):
+        bad = nonfinite_indices(arr)
+        if bad:
+            raise StateError(name, f"holds NaN or infinite numbers at indices {bad}")
+    if s.n_base:
+        norm = float(np.linalg.norm(q[3:7]))
+        if abs(norm - 1.0) > QUATERNION_TOL:
+            raise StateError(
+                "q", f"base quaternion q[3:7] = {q[3:7].tolist()} has norm {norm:.6g}, not 1"
+            )
+        q[3:7] /= norm
+    return q, v
 
 
 @dataclass(frozen=True)

@@ -122,6 +122,10 @@ class RobotStructure:
         """Indices in v of the other joints, shape (n_other,)."""
         return self.joint_v[self.other]
 
+    def speed_fraction(self, v: FloatArray) -> float:
+        """The largest ``|v_j| / v_max_j`` of joint velocities ``v`` [rad/s], shape (n_joints,)."""
+        return float(np.max(np.abs(v) / self.v_max))
+
     @classmethod
     def from_robot(cls, robot: Robot) -> RobotStructure:
         """Analyse a robot's kinematic tree.
