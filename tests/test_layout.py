@@ -173,6 +173,34 @@ def test_no_file_refers_to_a_folder_beside_the_clone() -> None:
     assert not found, _report("a clone must stand alone; these refer to ../shared", found)
 
 
+MARKDOWN_LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)\)")
+"""A Markdown link or image: ``[text](target)``."""
+
+
+def _docs() -> list[Path]:
+    return sorted((ROOT / "docs").glob("*.md"))
+
+
+def test_links_of_the_readme_and_docs_stay_inside_the_repo() -> None:
+    found = []
+    for page in [ROOT / "README.md", ROOT / "deploy" / "README.md", *_docs()]:
+        for number, line in enumerate(page.read_text(encoding="utf-8").splitlines(), 1):
+            for target in MARKDOWN_LINK.findall(line):
+                if target.startswith(("http://", "https://", "mailto:", "#")):
+                    continue
+                path = (page.parent / target.split("#")[0]).resolve()
+                if not path.is_relative_to(ROOT) or not path.exists():
+                    found.append(f"{page.relative_to(ROOT)}:{number}: {target}")
+    assert not found, _report("links to files that are not in the repo", found)
+
+
+def test_the_docs_index_lists_every_page() -> None:
+    index = (ROOT / "docs" / "README.md").read_text(encoding="utf-8")
+    listed = {Path(target).name for target in MARKDOWN_LINK.findall(index)}
+    missing = [p.name for p in _docs() if p.name != "README.md" and p.name not in listed]
+    assert not missing, f"docs/README.md does not link {', '.join(missing)}"
+
+
 # --------------------------------------------------------------------------------------------
 # the scanner, by hand
 
