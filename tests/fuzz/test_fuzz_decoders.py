@@ -102,6 +102,6 @@ def test_oversize_payloads_are_valid_documents_just_too_large() -> None:
     assert isinstance(tube_from_json(body, "trimmed"), Tube)  # valid once the padding is gone
 
 
-def test_lasa_mutations_start_from_the_shared_dataset() -> None:
+def test_lasa_mutations_start_from_the_bundled_dataset() -> None:
     names = [name for name, _ in lasa_seed_files()]
     assert "GShape.mat" in names, f"the LASA dataset is expected at {LASA_DIR}"
