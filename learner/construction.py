@@ -16,10 +16,9 @@
    the first key. Orientation targets likewise, when the effector carries an orientation.
 4. *DTW mean* (lines 4-7), exactly the paper's running mean:
    ``s_eff <- ((d - 1) s_eff(w[:, 0]) + S''(d)(w[:, 1])) / d`` with ``w`` the DTW path
-   (:func:`learner.dtw.dtw_weighted_mean`). It grows with every demonstration (a path is at
-   least as long as either sequence), so the final mean is **resampled** to ``N`` = the median
-   length of the demonstrations used, by linear interpolation over its own sample index (the
-   DTW mean has no clock of its own; its index is the common warped time).
+   (:func:`learner.dtw.dtw_weighted_mean`). The final mean is **resampled** to ``N`` = the
+   median length of the demonstrations used, by linear interpolation over its own sample index
+   (:func:`resample`).
 5. *Re-alignment and interpolation* (lines 8-11): every normalised demonstration is aligned to
    the resampled mean by DTW, and ``INTERPOLATE`` is: the value at mean step ``n`` is the
    average of the demonstration's samples matched to ``n`` (every step is matched at least
@@ -28,10 +27,7 @@
    step, then :func:`learner.covariance.regularize_covariances` lifts eigenvalues below
    ``(floor_ratio * L)^2`` -- ``L`` the scene scale of :func:`learner.motion_vars.scene_scale`,
    default ``floor_ratio`` 0.02 -- so steps where every normalised demonstration passes through
-   the same target (the key points) stay SPD with a width that scales with the data. 0.02 is
-   about the simulated demonstrators' aiming precision (0.05 units on L = 2.5); on LASA
-   leave-one-out recognition (12 shapes, 84 tests) floors of 0.015, 0.02 and 0.025 all
-   classify every test right, 0.01 and 0.03 each confuse one CShape/Sharpc pair.
+   the same target (the key points) stay SPD.
 
 The tube's clock: ``dt = median demonstration duration / (N - 1)``. Contact: at each step,
 the fraction of the samples matched to it that are in contact, per demonstration, then the
@@ -45,6 +41,9 @@ Orientation (when every demonstration's effector has one of the same kind): the 
 orientations are matched to the steps through the same DTW paths (circular mean of yaw, or
 chordal mean of quaternions, of the samples at a step), and the tube carries their mean and
 tangent-space covariance per step, floored at ``orientation_floor`` [rad^2].
+
+Why the mean is resampled, the floor is 0.02 of L and similarity ignores the pinned start:
+``docs/learner.md`` (Making the tube, Similar initial conditions).
 """
 
 from __future__ import annotations
@@ -275,10 +274,7 @@ def build_pft(
         env_new,
         vars_,
         k,
-        # Similarity is judged on the relevant scene only (the paper: "relative initial positions
-        # of the box and bin"); a pinned start moves the first segment but must not pick the demos,
-        # or a random approach stroke outweighs the geometry that matters (mirrored encircle tubes).
-        start=None,
+        start=None,  # similarity on the relevant scene only (docs/learner.md)
         degenerate_tol=degenerate_ratio * big_l,
         keys=[[int(x) for x in row] for row in table],
     )

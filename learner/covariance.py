@@ -28,9 +28,8 @@ SYMMETRY_RTOL = 1e-9
 
 MIN_EIGENVALUE_RATIO = 1e-12
 """Conditioning floor of a tube covariance: its smallest eigenvalue must be > 0 and more than
-``MIN_EIGENVALUE_RATIO`` times its largest (condition number below 10^12). A Cholesky
-factorisation alone is not enough: it succeeds on the singular ``[[2, 2], [2, 2]]``
-(eigenvalues 0 and 4) through rounding, and the executor inverts these matrices."""
+``MIN_EIGENVALUE_RATIO`` times its largest (condition number below 10^12). Why an eigenvalue
+test and not a Cholesky factorisation: ``docs/learner.md`` (Covariances)."""
 
 
 def regularize_covariances(cov: FloatArray, floor: float) -> FloatArray:
@@ -39,9 +38,8 @@ def regularize_covariances(cov: FloatArray, floor: float) -> FloatArray:
     Each matrix is symmetrised, ``(C + C^T) / 2``; where its smallest eigenvalue is below
     ``floor`` it is rebuilt from its eigendecomposition with the eigenvalues below ``floor``
     raised to ``floor`` (eigenvectors kept). Matrices already at or above the floor are only
-    symmetrised. The tube maker uses this so that the covariance of steps where every
-    demonstration agrees (e.g. the common end point of LASA shapes) is a small ball instead
-    of a singular matrix, which a tube must not hold.
+    symmetrised. The tube maker uses it on the per-step sample covariances
+    (``docs/learner.md``, Covariances).
 
     Args:
         cov: covariances, shape (N, d, d) or (d, d) [m^2]; not modified.

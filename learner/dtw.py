@@ -30,6 +30,8 @@ sequences of different lengths, so every window gives a path; ``window=None`` is
 The mean of two matched sequences, ``0.5 (R(w_i1) + S(w_i2))`` (Section IV.B), is
 :func:`dtw_mean`; the running mean of Algorithm 3, lines 4-7, is :func:`dtw_weighted_mean`
 with ``weight_mean = d - 1`` for the d-th sequence.
+
+Why the tie-breaking and the widened band: ``docs/learner.md`` (Dynamic time warping).
 """
 
 from __future__ import annotations
@@ -159,8 +161,8 @@ def _cost_path_kernel(
             c = s if squared else np.sqrt(s)
             diag = prev[j]
             up = prev[j + 1]
-            # Branch-free selection (the branches mispredict on noisy data): the diagonal
-            # wins ties against both, (i - 1, j) wins ties against (i, j - 1).
+            # Branch-free selection (docs/learner.md): the diagonal wins ties against both,
+            # (i - 1, j) wins ties against (i, j - 1).
             take_up = up < diag
             best = up if take_up else diag
             step = _UP if take_up else _DIAG

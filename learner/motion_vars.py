@@ -16,45 +16,36 @@ across the demonstrations (sample mean, unbiased covariance; orientation about t
 chordal mean, in the tangent space there) and the candidate is *tight* when its largest
 standard deviation ``sqrt(max eig(Sigma))`` is below a threshold.
 
-**Threshold (unit-free).** Positions: ``relevance * L``, where ``L`` (:func:`scene_scale`) is
-the RMS distance of every recorded point of interest (effector and objects, every sample of
-every demonstration) from their common centroid. The paper's ``epsilon`` on the eigenvalue is
-then ``(relevance * L)^2``, and rescaling the data rescales ``L`` with it, so the same
-variables are found in metres or millimetres. Default ``relevance`` = :data:`DEFAULT_RELEVANCE`
-= 0.15. Orientation: a fixed angle, :data:`DEFAULT_ORIENTATION_THRESHOLD` = 10 degrees.
-(Measured on 20 draws of 30 simulated demonstrations per motion, ``benchmarks/bench_learner.py``:
-the relevant candidates have ``spread / L`` at most 0.063 on the Table I motions and 0.084 on
-the encircle motions; the tightest loose ones at least 0.83 and 0.43. LASA starts, which
-are consistent within a shape, have 0.06 to 0.21: some shapes get an ``abs`` start.)
+**Threshold.** Positions: ``relevance * L``, where ``L`` (:func:`scene_scale`) is the RMS
+distance of every recorded point of interest (effector and objects, every sample of every
+demonstration) from their common centroid; the paper's ``epsilon`` on the eigenvalue is then
+``(relevance * L)^2``. Default ``relevance`` = :data:`DEFAULT_RELEVANCE` = 0.15. Orientation: a
+fixed angle, :data:`DEFAULT_ORIENTATION_THRESHOLD` = 10 degrees.
 
 **Trivial candidates** are dropped before selection:
 
 * ``relobj`` against the object *in the hand* at keys inside or at the end of its contact
-  interval: while carried, the object coincides with the effector, so the relation says
-  nothing about the task. The key where contact *starts* is kept: "the effector is at the box
-  when contact starts" is the grasp itself. The object in hand is, in each demonstration, the
-  object nearest the effector at the sample where contact starts; the majority across the
-  demonstrations decides.
+  interval (the key where contact *starts* is kept). The object in hand is, in each
+  demonstration, the object nearest the effector at the sample where contact starts; the
+  majority across the demonstrations decides.
 * keys that *coincide* with an earlier key: if ``relmot(i, j)`` is tight with a mean shorter
-  than the threshold (the effector has not moved between the two key times, e.g. it rests
-  after releasing), key i adds nothing to key j and gets no variable of its own; it then keeps
-  its displacement from the previous constrained key when the tube is made, which is what the
-  data say. The same holds for orientation with the angle threshold.
+  than the threshold, key i gets no variable of its own; it then keeps its displacement from
+  the previous constrained key when the tube is made. The same holds for orientation with the
+  angle threshold.
 
-**One variable per key and quantity.** A key position is one point, so at most one position
-variable (and one orientation variable) is kept per key, by priority, then by the smallest
-spread:
+**One variable per key and quantity**, by priority, then by the smallest spread:
 
 1. ``relobj`` to an object that *moves between demonstrations* (its own position at that key is
-   not tight): "go to the box" -- the most specific statement;
-2. ``abs``: a fixed place;
-3. ``relobj`` to a landmark whose position is the same in every demonstration (e.g. the mark x
-   at (5, 5)): equivalent to ``abs`` there, so ``abs`` wins whenever it is tight too;
-4. ``relmot``: a displacement from an earlier key.
+   not tight);
+2. ``abs``;
+3. ``relobj`` to a landmark whose position is the same in every demonstration;
+4. ``relmot``.
 
-Everything else tight at the same key is implied by the chosen one (if ``x_eff`` and
-``x_eff - x_obj`` are both tight, ``x_obj`` is too) and reported as redundant. Keys with no
-tight candidate (a random start, the rest after release) are free.
+Everything else tight at the same key is reported as redundant. Keys with no tight candidate
+(a random start, the rest after release) are free.
+
+Why these rules and the measurements behind the defaults: ``docs/learner.md`` (Motion
+variables).
 
 Objects are taken at the same key time as the effector (``x_obj(alpha_i)``), as in the paper.
 When a tube is made, relative targets use the object's *initial* position in the new scene,

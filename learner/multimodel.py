@@ -9,13 +9,9 @@ sub-tube (:mod:`learner.recognition`).
 **Pattern distance** (:func:`pattern_distances`). For every ordered pair (a, b), ``b`` is
 normalised onto ``a``'s relevant initial environment with ``a``'s first sample as its pinned
 start (exactly what making a tube for ``a``'s scene does to ``b``), both paths are resampled to
-:data:`DISTANCE_POINTS` = 100 samples by index (this keeps the cost of D^2 alignments low and
-does not change a length-normalised DTW cost much), and the DTW cost is divided by the path
+:data:`DISTANCE_POINTS` = 100 samples by index, and the DTW cost is divided by the path
 length and by the scene scale ``L``: the mean distance between matched points as a fraction
-of the scene. The matrix is symmetrised by averaging (a, b) and (b, a). Distances between
-demonstrations of one pattern measure its natural variability; distances between patterns
-are larger, but *absolute* values do not separate them (on LASA a single, sloppy shape,
-``Leaf_1``, has pairs at 0.37 while the patterns of ``Multi_Models_1`` are 0.12 apart).
+of the scene. The matrix is symmetrised by averaging (a, b) and (b, a).
 
 **Split criterion** (:func:`split_patterns`). Single-linkage hierarchical clustering of the
 distances gives merge heights ``h_1 <= ... <= h_(D-1)``. Cutting between ``h_k`` and
@@ -24,19 +20,16 @@ at most ``h_k``, while any two demonstrations of different groups are at least `
 apart. The set is split at the cut with the largest ``gap = h_(k+1) / h_k`` if that is at least
 ``gap_ratio`` (default :data:`DEFAULT_GAP_RATIO` = 2): the patterns are at least twice as far
 apart as the farthest link inside any of them. A cut is admissible only if it leaves at least
-two groups of two or more demonstrations and at most one demonstration alone: a lone
-outlier is not a pattern, but a pattern of which only one demonstration is at hand (leave-one-
-out) is accepted next to real groups. Measured on LASA (``benchmarks/bench_learner.py``
-prints them): ``Multi_Models_1`` has gap 2.3 (groups {1, 2, 3}, {4, 5}, {6, 7}) and 2.3 to
-3.4 in its leave-one-out folds; the eleven single-pattern shapes have at most 1.8 in any fold;
-the simulated Table I and encircle sets (30 demonstrations) at most 1.3.
+two groups of two or more demonstrations and at most one demonstration alone.
 
-**Small groups** (:func:`make_multi_pft`). A group with fewer than ``d + 2`` demonstrations
-cannot estimate its own per-step covariance, so it is shrunk towards the label's *pooled*
-covariance: ``Sigma_pool`` is the average over steps and over the groups of two or more
-demonstrations, weighted by ``n_g - 1``; a group of ``n_g`` demonstrations uses
-``((n_g - 1) Sigma_g + nu Sigma_pool) / (n_g - 1 + nu)`` with ``nu = d + 2 - n_g``
-pseudo-observations (a single demonstration gets ``Sigma_pool``).
+**Small groups** (:func:`make_multi_pft`). A group with fewer than ``d + 2`` demonstrations is
+shrunk towards the label's *pooled* covariance: ``Sigma_pool`` is the average over steps and
+over the groups of two or more demonstrations, weighted by ``n_g - 1``; a group of ``n_g``
+demonstrations uses ``((n_g - 1) Sigma_g + nu Sigma_pool) / (n_g - 1 + nu)`` with
+``nu = d + 2 - n_g`` pseudo-observations (a single demonstration gets ``Sigma_pool``).
+
+Why ratios of merge heights, which cuts are admissible, and the LASA measurements behind the
+default gap ratio: ``docs/learner.md`` (Several patterns per label).
 """
 
 from __future__ import annotations

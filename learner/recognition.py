@@ -4,17 +4,11 @@ For every label of a training set, the tube is made *for the test demonstration'
 (:meth:`~learner.demonstration.Demonstration.initial_environment`) with its start pinned to
 the test's first effector sample, so every label is asked the same question: "had this motion
 been demonstrated here, from here, how likely is this path?" (Section V.A of the paper).
-Pinning the start matters where the start is free, e.g. LASA shapes, whose only variable is
-the common end point: without it the comparison would be dominated by where the strokes
-begin.
 
 **Score.** The test path is aligned to the tube mean by DTW (:func:`learner.dtw.dtw`). At each
 tube step ``n`` the Gaussian log-density ``log N(x; mean_n, Sigma_n)`` of the test samples
 matched to ``n`` is averaged, and the score is the *mean over the N tube steps*
-(:func:`tube_log_likelihood`) [nats per step]. The mean, not the sum: tubes of different
-labels have different numbers of steps and tests have different lengths, and a sum would
-favour short tubes (fewer negative terms) regardless of fit; the per-step mean is the
-average log-density along the tube, comparable between labels.
+(:func:`tube_log_likelihood`) [nats per step], the average log-density along the tube.
 
 **Structure.** Contact changes are the motion's skeleton. A test whose number of key times
 differs from the label's demonstrations', or whose contact flags at the key times differ,
@@ -30,6 +24,9 @@ sub-tube, and :attr:`Score.group` says which.
 variables refer to, and the pinned start; tubes are cached on exactly these (an LRU of
 ``cache_size`` entries), so scoring several tests of the same scene and start, or re-scoring
 one, makes each tube once.
+
+Why the start is pinned and the score is a mean, not a sum: ``docs/learner.md``
+(Recognition).
 """
 
 from __future__ import annotations

@@ -22,19 +22,17 @@ distance is
 
     dist(d) = sqrt( sum over segments of  log(rho_s)^2 + phi_s^2 )
 
-which is dimensionless, zero when the relevant geometry is the same, and grows with the
-deformation the normalisation must apply: a carry of 0.3 units stretched to 3 units counts
-as far whatever the units (a plain difference of positions would rate it like 3 -> 5.7). It
-is unchanged when demonstrations and scene are scaled, translated or rotated together (in 3D,
-rotated about the vertical).
-Segments whose chord is degenerate in both scenes count zero; in one scene only, ``rho`` uses
-the degenerate tolerance as length. Orientation: for every object an orientation variable
-refers to, the squared angle between its initial orientation in the demonstration and in the
-new scene [rad^2] is added. Ties keep the input order (stable sort).
+which is dimensionless, zero when the relevant geometry is the same, and unchanged when
+demonstrations and scene are scaled, translated or rotated together (in 3D, rotated about the
+vertical). Segments whose chord is degenerate in both scenes count zero; in one scene only,
+``rho`` uses the degenerate tolerance as length. Orientation: for every object an orientation
+variable refers to, the squared angle between its initial orientation in the demonstration and
+in the new scene [rad^2] is added. Ties keep the input order (stable sort).
 
 Default ``k`` (:func:`default_n_similar`): ``min(D, 10)``, but never below ``d + 2`` (d the
-position dimension), the fewest samples for which the per-step covariance is full rank with
-one to spare.
+position dimension).
+
+Why this distance and this default: ``docs/learner.md`` (Similar initial conditions).
 """
 
 from __future__ import annotations

@@ -30,25 +30,22 @@ For reproducing a motion (the LASA reproduction error), a GMM over (aligned time
 is fitted the same way and Gaussian mixture regression gives the expected position at every
 step (:meth:`GMMRecognizer.reproduce`, :func:`gmr`), which is how Muhlig et al. reproduce.
 
-Being a density over space alone, the GMM cannot tell a path from the same path run backwards
-(the paper's Fig. 6: clockwise and counter-clockwise circles occupy the same region); it can
-only use where the two motions spend more or less of their time.
-
 EM, per iteration, for data ``x`` (n, d) and K components:
 
 - E step: ``log r_ik = log w_k + log N(x_i; mu_k, Sigma_k) - logsumexp_k(...)``, with the
   normal density evaluated through the Cholesky factor of ``Sigma_k``;
 - M step: ``N_k = sum_i r_ik``, ``w_k = N_k / n``, ``mu_k = sum_i r_ik x_i / N_k``,
   ``Sigma_k = sum_i r_ik (x_i - mu_k)(x_i - mu_k)^T / N_k + reg I`` with
-  ``reg = reg_covar * trace(cov(x)) / d`` (a floor relative to the data's own spread, so
-  the baseline is unit-free); a component left with no weight is restarted on the sample the
-  mixture explains worst;
+  ``reg = reg_covar * trace(cov(x)) / d`` (a floor relative to the data's own spread); a
+  component left with no weight is restarted on the sample the mixture explains worst;
 - stop when the mean log-likelihood per sample improves by less than ``tol``.
 
-The E and M steps are compiled with numba (``cache=True``, like :mod:`learner.dtw`): a BIC
-sweep over 1..8 components of ~500 2-D samples takes tens of milliseconds.
+The E and M steps are compiled with numba (``cache=True``, like :mod:`learner.dtw`).
 
 BIC = ``-2 log L + p ln n`` with ``p = (K - 1) + K d + K d (d + 1) / 2`` free parameters.
+
+What a density over space cannot see (Fig. 6), why the floor is relative and how fast a BIC
+sweep is: ``docs/learner.md`` (The GMM baseline).
 """
 
 from __future__ import annotations
@@ -113,7 +110,8 @@ class GaussianMixture:
     Attributes:
         weights: mixing weights, shape (K,), positive, summing to 1.
         means: component means, shape (K, d).
-        covariances: component covariances, shape (K, d, d), symmetric positive definite.
+        covariances: component covariances, shape (K, d, d), symmetric positive definite
+            (:func:`learner.covariance.check_covariances`).
     """
 
     weights: FloatArray

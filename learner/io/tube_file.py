@@ -159,9 +159,9 @@ def _validator() -> Any:
     """The schema validator, built (and the schema itself checked) on first use.
 
     It is the draft 2020-12 validator with a fast path for the ``items`` of the big numeric
-    arrays (mean, covariance, contact): those are checked by a compiled predicate (about 60
-    times faster than the standard keyword on a 1000-step 3-D tube), and only when it fails
-    does the standard keyword run, to name the offending item.
+    arrays (mean, covariance, contact): those are checked by a compiled predicate, and only
+    when it fails does the standard keyword run, to name the offending item. Its speed-up is
+    measured in ``docs/learner.md`` (The tube file).
     """
     from jsonschema import Draft202012Validator, validators
 
