@@ -25,7 +25,8 @@ readers), measured in the same run.
 
 Run: ``python -m benchmarks bench_fuzz`` (or ``python -m benchmarks.bench_fuzz --cases N
 --decoders tube status`` for a quicker look). Generation is seeded, so a run is repeatable on
-the same hypothesis version. ``main`` raises after writing its table and JSON when there is
+the same hypothesis version and source (hypothesis also draws constants from the project's
+modules). ``main`` raises after writing its table and JSON when there is
 any finding, so ``python -m benchmarks`` reports the run as failed until every decoder holds.
 """
 

@@ -9,7 +9,8 @@ line that raised it, with up to :data:`EXAMPLES_KEPT` inputs and a traceback eac
 ``tests/fuzz/test_fuzz_campaign.py`` runs it: a small campaign in the test suite, or as many
 cases as asked (``--fuzz-cases N --fuzz-report FILE.json``, options of ``conftest.py``);
 ``benchmarks/bench_fuzz.py`` runs that test in a subprocess and prints the report.
-Generation is seeded, so a campaign is repeatable on the same hypothesis version.
+Generation is seeded, so a campaign is repeatable on the same hypothesis version and the same
+source (hypothesis also draws constants it finds in the project's modules).
 """
 
 from __future__ import annotations
