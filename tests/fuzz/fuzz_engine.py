@@ -182,7 +182,7 @@ class Decoder:
 
     Attributes:
         name: short name used in tables (``"tube"``).
-        function: the decoder's dotted name (``"learner.tube.tube_from_json"``).
+        function: the decoder's dotted name (``"learner.io.tube_file.tube_from_json"``).
         error: the documented error class.
         root: the package's root error class (``error`` is a subclass of it).
         decode: runs the decoder on a case (``workdir`` holds files for file readers).
