@@ -5,13 +5,13 @@ from learner.construction import DEFAULT_FLOOR_RATIO, build_pft, learn_pft, make
 from learner.demonstration import EFFECTOR, Demonstration, Environment
 from learner.demonstrators import sim2d
 from learner.errors import KeyTimeMismatch, TubeConstructionError
+from learner.io.tube_file import read_tube, write_tube
 from learner.motion_vars import identify_motion_variables, scene_scale
 from learner.similar import (
     extract_relevant_states,
     initial_condition_distances,
     similar_initial_condition_demos,
 )
-from learner.io.tube_file import read_tube, write_tube
 
 
 @pytest.fixture(scope="module")
