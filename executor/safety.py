@@ -1,4 +1,4 @@
-"""The last check before a command leaves the executor, and the braking command.
+"""The last check before a command leaves the executor, and the one braking rule.
 
 Every command passes :func:`enforce_limits` and then :func:`check_command`; no command outside
 the joint limits ever leaves. The limits, in the order they win when they conflict:
@@ -14,12 +14,18 @@ its servo pulls it back; its velocity target still respects 2 and 3.
 
 :func:`braking_command` decelerates the joints towards rest (the command after a failed or
 late solve) by scaling their velocities with one common factor, as fast as the joint with the
-least acceleration to spare allows: the joint velocity keeps its direction, so stance legs that
-were moving consistently with their wheels standing still keep doing so while they stop. Once
-at rest it holds the position the joints stopped at.
+least acceleration to spare allows. Once at rest it holds the position the joints stopped at.
+It is the braking rule of the whole system: the executor brakes with it after a failed or late
+solve, and the executor daemon (``pft executor``) with it when the robot's state goes stale or
+the controller raises. Why one common factor: ``docs/tube_clock.md`` (braking).
+
+:func:`enforce_limits` and :func:`braking_command` take any :class:`JointBounds` (a
+:class:`executor.structure.RobotStructure`, or the robot's ``robot_models.JointLimits``).
 """
 
 from __future__ import annotations
+
+from typing import Protocol
 
 import numpy as np
 
@@ -31,8 +37,32 @@ TOLERANCE = 1e-9
 """Round-off allowed by :func:`check_command` [rad, rad/s]."""
 
 
+class JointBounds(Protocol):
+    """The limits of the actuated joints, in command order, each shape (n_joints,)."""
+
+    @property
+    def q_min(self) -> FloatArray:
+        """Lower position limits [rad]."""
+        ...
+
+    @property
+    def q_max(self) -> FloatArray:
+        """Upper position limits [rad]."""
+        ...
+
+    @property
+    def v_max(self) -> FloatArray:
+        """Velocity limits [rad/s] (``|v| <= v_max``)."""
+        ...
+
+    @property
+    def a_max(self) -> FloatArray:
+        """Acceleration limits [rad/s^2] (``|dv / dt| <= a_max``)."""
+        ...
+
+
 def enforce_limits(
-    structure: RobotStructure,
+    limits: JointBounds,
     q_target: FloatArray,
     v_target: FloatArray,
     v_prev: FloatArray,
@@ -41,7 +71,7 @@ def enforce_limits(
     """Clamp a command into the joint limits.
 
     Args:
-        structure: the robot's structure (limits in command order).
+        limits: the joint limits.
         q_target: joint position targets [rad], shape (n_joints,).
         v_target: joint velocity targets [rad/s], shape (n_joints,).
         v_prev: the previous command's velocity targets [rad/s], shape (n_joints,), within
@@ -52,7 +82,7 @@ def enforce_limits(
         ``(q_target, v_target, clamped)``: new arrays, and whether anything moved by more
         than :data:`TOLERANCE`.
     """
-    s = structure
+    s = limits
     dv = s.a_max * dt
     v = np.clip(v_target, v_prev - dv, v_prev + dv)
     v = np.clip(v, -s.v_max, s.v_max)
@@ -117,7 +147,7 @@ def check_command(
 
 
 def braking_command(
-    structure: RobotStructure,
+    limits: JointBounds,
     q_joints: FloatArray,
     v_prev: FloatArray,
     dt: float,
@@ -126,23 +156,26 @@ def braking_command(
     """Decelerate the joints along their velocity direction; hold still once at rest.
 
     Args:
-        structure: the robot's structure.
-        q_joints: measured joint positions [rad], shape (n_joints,).
+        limits: the joint limits.
+        q_joints: joint positions to brake from [rad], shape (n_joints,): the measured ones
+            (the executor), or the last command's targets (the daemon, without a fresh state).
         v_prev: the previous command's velocity targets [rad/s], shape (n_joints,).
         dt: control period [s].
         hold: positions to hold the joints at rest at [rad] (None: where they are).
 
     Returns:
-        ``(q_target, v_target)`` within the limits (apply :func:`enforce_limits` anyway).
+        ``(q_target, v_target)`` within the limits (apply :func:`enforce_limits` anyway):
+        ``v_target = alpha * v_prev`` with one ``alpha`` in [0, 1) for every joint, the largest
+        that slows none by more than ``a_max * dt``, and ``q_target = q_joints + v_target * dt``
+        clipped to the position limits.
     """
-    s = structure
+    s = limits
     v0 = np.clip(v_prev, -s.v_max, s.v_max)
     speed = np.abs(v0)
     moving = speed > 0.0
     if np.any(moving):
-        # one common factor: the joints keep their velocity direction (so a stance leg's
-        # motion stays consistent with its wheel standing still) and none brakes harder
-        # than its acceleration limit
+        # one common factor: the joints keep their velocity direction and none brakes
+        # harder than its acceleration limit
         alpha = max(0.0, 1.0 - float(np.min(s.a_max[moving] * dt / speed[moving])))
     else:
         alpha = 0.0

@@ -20,10 +20,12 @@ executor's ``dt``.
 
 **Stale state.** When the newest state is older than ``max_state_age`` (default 100 ms, in
 wall-clock time since it arrived, so the robot's and the daemon's clocks need not agree) the
-daemon stops trusting it: every ``dt`` it sends a braking command (each joint's velocity
-target brought towards zero at its acceleration limit, positions integrated from the last
-command and held inside the position limits) and reports ``mode = "decelerating"`` with the
-state's age in ``last_error``. Once the velocities are zero it holds the last position. When
+daemon stops trusting it: every ``dt`` it sends a braking command (the executor's own rule,
+:func:`executor.safety.braking_command`, from the last command sent: the joints' velocity
+targets scaled towards zero with one common factor, none faster than its acceleration limit,
+positions advanced from the last command and held inside the position limits) and reports
+``mode = "decelerating"`` with the state's age in ``last_error``. Once the velocities are zero
+it holds the last position. When
 states come back, it resumes from the measured state.
 
 **Shutdown.** SIGTERM or SIGINT sets a flag the loop checks at least every 20 ms: the loop
@@ -58,6 +60,7 @@ from typing import Any, Final, Protocol
 import numpy as np
 import zenoh
 
+from executor import safety
 from executor.errors import ExecutorError
 from executor.state import Command, RobotState, Status
 from learner.errors import LearnerError
@@ -240,11 +243,7 @@ class DaemonCore:
         self.tube: Any = None
         self.tube_id = ""
         self.nq, self.nv = int(robot.model.nq), int(robot.model.nv)
-        lim = robot.limits
-        self._q_min = np.asarray(lim.q_min, dtype=float)
-        self._q_max = np.asarray(lim.q_max, dtype=float)
-        self._a_max = np.asarray(lim.a_max, dtype=float)
-        self._v_max = np.asarray(lim.v_max, dtype=float)
+        self._limits: safety.JointBounds = robot.limits
         self.last_command: Command | None = None
         self.last_status: Status | None = None
         self.last_state_arrival: float | None = None
@@ -375,10 +374,9 @@ class DaemonCore:
             self.problem = None  # control is back
         if self.last_command is not None:  # the last check, against the command last sent
             v_prev = np.asarray(self.last_command.v_target, dtype=float)
-            dv = self._a_max * self.settings.dt
-            v = np.clip(command.v_target, v_prev - dv, v_prev + dv)
-            v = np.clip(v, -self._v_max, self._v_max)
-            q = np.clip(command.q_target, self._q_min, self._q_max)
+            q, v, _ = safety.enforce_limits(
+                self._limits, command.q_target, command.v_target, v_prev, self.settings.dt
+            )
             if np.any(v != command.v_target) or np.any(q != command.q_target):
                 command = dataclasses.replace(command, q_target=q, v_target=v)
                 self._note(command)
@@ -393,9 +391,10 @@ class DaemonCore:
     def brake(self, stamp: float, reason: str) -> tuple[bytes | None, bytes]:
         """A braking command (None before any command) and a ``decelerating`` status.
 
-        Each joint's velocity target moves towards zero by at most ``a_max * dt``; the position
-        target is the last one advanced by the mean velocity over ``dt``, clipped to the
-        position limits.
+        The executor's braking rule (:func:`executor.safety.braking_command`) from the last
+        command sent: its velocity targets scaled towards zero with one common factor, none
+        by more than ``a_max * dt``, and its position targets advanced by the new velocities
+        over ``dt``, clipped to the position limits.
         """
         dt = self.settings.dt
         self.problem = reason
@@ -403,10 +402,9 @@ class DaemonCore:
         gripper = False
         if self.last_command is not None:
             v0 = np.asarray(self.last_command.v_target, dtype=float)
-            v1 = np.sign(v0) * np.maximum(np.abs(v0) - self._a_max * dt, 0.0)
-            q1 = np.asarray(self.last_command.q_target, dtype=float) + 0.5 * (v0 + v1) * dt
-            q1 = np.clip(q1, self._q_min, self._q_max)
-            v1 = np.where((q1 <= self._q_min) | (q1 >= self._q_max), 0.0, v1)
+            q0 = np.asarray(self.last_command.q_target, dtype=float)
+            q1, v1 = safety.braking_command(self._limits, q0, v0, dt)
+            q1, v1, _ = safety.enforce_limits(self._limits, q1, v1, v0, dt)
             gripper = bool(self.last_command.gripper_closed)
             command = Command(stamp=stamp, q_target=q1, v_target=v1, gripper_closed=gripper)
             self.last_command = command
