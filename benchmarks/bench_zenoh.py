@@ -32,13 +32,10 @@ from __future__ import annotations
 import json
 import math
 import os
-import signal
-import subprocess
 import sys
 import tempfile
 import threading
 import time
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -50,6 +47,7 @@ from executor.state import Command, RobotState, Status
 from executor.tube import TubeData
 from learner.tube import Tube
 from pft import bus, codec
+from pft.launcher import LoopbackSystem
 
 ROUND_TRIPS = 600
 TUBE_DELIVERIES = 100
@@ -148,28 +146,9 @@ def _codecs() -> tuple[list[list[object]], dict[str, Any]]:
 # ------------------------------------------------------------------------------ helpers
 
 
-def _child(code: str, *args: str) -> subprocess.Popen[bytes]:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
-    return subprocess.Popen(
-        [sys.executable, "-c", code, *args],
-        cwd=ROOT,
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-    )
-
-
-def _stop(procs: Sequence[subprocess.Popen[bytes]]) -> None:
-    for p in procs:
-        if p.poll() is None:
-            p.send_signal(signal.SIGTERM)
-    for p in procs:
-        try:
-            p.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
+def _start_child(system: LoopbackSystem, name: str, code: str, *args: str) -> None:
+    """Start ``python -c CODE ARGS`` as process ``name`` of ``system``, run from the project."""
+    system.start(name, [sys.executable, "-c", code, *args], cwd=ROOT)
 
 
 def _scene(n_steps: int | None = None, seed: int = 1) -> tuple[Any, Any, bytes]:
@@ -254,7 +233,6 @@ def _round_trip(
         platform=env.positions["platform"],
         box_height=scene.box_height,
     )
-    port = bus.free_tcp_port()
     keys = bus.Keys("athlete")
     answers = _Answers()
     samples: list[float] = []
@@ -262,7 +240,8 @@ def _round_trip(
     late = 0
     (_, tube_bytes), (second_id, second_bytes) = tubes
     switch_at = math.inf
-    with bus.open_session(bus.loopback(port, mode="router", listen=True)) as session:
+    with tempfile.TemporaryDirectory() as logs, LoopbackSystem(Path(logs)) as system:
+        session = system.session
         session.declare_subscriber(keys.command, answers.on_command)
         session.declare_queryable(keys.tube, lambda q: q.reply(keys.tube, tube_bytes))
         statuses: list[tuple[float, bytes]] = []
@@ -272,38 +251,35 @@ def _round_trip(
         pub = session.declare_publisher(
             keys.state, congestion_control=zenoh.CongestionControl.DROP, express=True
         )
-        daemon = _child(_DAEMON, str(port), mode)
-        try:
-            if bus.wait_alive(session, "athlete", ["executor"], timeout=30.0):
-                raise RuntimeError("the daemon did not come up")
-            session.put(keys.tube, tube_bytes)
-            time.sleep(0.5)
-            for k in range(n + 50):
-                if k == 50 + n // 2:  # a tube switch at run time
-                    switch_at = time.perf_counter()
-                    session.put(keys.tube, second_bytes)
-                state = plant.state
-                t0 = time.perf_counter()
-                pub.put(codec.encode_state(state))
-                got = answers.wait_for(state.stamp, timeout=1.0)
-                if got is None:
-                    late += 1
-                    plant.step(
-                        Command(
-                            state.stamp,
-                            state.q[robot.joint_slice_q],
-                            np.zeros(36),
-                            gripper_closed=False,
-                        ),
-                        0.02,
-                    )
-                    continue
-                command, arrival = got
-                if k >= 50:  # the first ticks warm caches and the solver up
-                    samples.append(arrival - t0)
-                plant.step(command, 0.02)
-        finally:
-            _stop([daemon])
+        _start_child(system, "daemon", _DAEMON, str(system.port), mode)
+        system.wait_alive(["executor"], timeout=30.0, robot="athlete")
+        session.put(keys.tube, tube_bytes)
+        time.sleep(0.5)
+        for k in range(n + 50):
+            if k == 50 + n // 2:  # a tube switch at run time
+                switch_at = time.perf_counter()
+                session.put(keys.tube, second_bytes)
+            state = plant.state
+            t0 = time.perf_counter()
+            pub.put(codec.encode_state(state))
+            got = answers.wait_for(state.stamp, timeout=1.0)
+            if got is None:
+                late += 1
+                plant.step(
+                    Command(
+                        state.stamp,
+                        state.q[robot.joint_slice_q],
+                        np.zeros(36),
+                        gripper_closed=False,
+                    ),
+                    0.02,
+                )
+                continue
+            command, arrival = got
+            if k >= 50:  # the first ticks warm caches and the solver up
+                samples.append(arrival - t0)
+            plant.step(command, 0.02)
+        system.stop_all()  # no status arrives while they are read
         switched = math.nan
         for arrival, raw in statuses:
             try:
@@ -349,31 +325,27 @@ with bus.open_session(bus.loopback(int(sys.argv[1]))) as s:
 
 
 def _tube_delivery(tube_bytes: bytes, n: int) -> dict[str, Any]:
-    port = bus.free_tcp_port()
     answers = _Answers()
     results: dict[str, Any] = {}
-    with bus.open_session(bus.loopback(port, mode="router", listen=True)) as session:
+    with tempfile.TemporaryDirectory() as logs, LoopbackSystem(Path(logs)) as system:
+        session = system.session
         session.declare_subscriber("bench/ack", answers.on_command)
-        echo = _child(_ECHO, str(port))
-        try:
-            if bus.wait_alive(session, "bench", ["executor"], timeout=30.0):
-                raise RuntimeError("the echo process did not come up")
-            time.sleep(0.3)
-            for name, payload in (("16-byte echo", b"x" * 16), ("200-step tube", tube_bytes)):
-                samples = []
-                for _ in range(n + 5):
-                    with answers.lock:
-                        answers.data = None
-                    answers.event.clear()
-                    t0 = time.perf_counter()
-                    session.put("bench/tube", payload)
-                    if not answers.event.wait(5.0):
-                        raise RuntimeError(f"{name}: no acknowledgement")
-                    samples.append(answers.arrival - t0)
-                results[name] = summary_ms(np.array(samples[5:]))
-                results[name]["bytes"] = len(payload)
-        finally:
-            _stop([echo])
+        _start_child(system, "echo", _ECHO, str(system.port))
+        system.wait_alive(["executor"], timeout=30.0, robot="bench")
+        time.sleep(0.3)
+        for name, payload in (("16-byte echo", b"x" * 16), ("200-step tube", tube_bytes)):
+            samples = []
+            for _ in range(n + 5):
+                with answers.lock:
+                    answers.data = None
+                answers.event.clear()
+                t0 = time.perf_counter()
+                session.put("bench/tube", payload)
+                if not answers.event.wait(5.0):
+                    raise RuntimeError(f"{name}: no acknowledgement")
+                samples.append(answers.arrival - t0)
+            results[name] = summary_ms(np.array(samples[5:]))
+            results[name]["bytes"] = len(payload)
     return results
 
 
@@ -383,14 +355,14 @@ def _tube_delivery(tube_bytes: bytes, n: int) -> dict[str, Any]:
 def _control_rate(env: Any, tube_bytes: bytes, seconds: float) -> dict[str, Any]:
     from learner.io.environment_file import write_environment
 
-    port = bus.free_tcp_port()
     keys = bus.Keys("athlete")
     stamps: list[float] = []
     modes: dict[str, int] = {}
     with tempfile.TemporaryDirectory() as tmp:
         env_path = Path(tmp) / "env.json"
         write_environment(env_path, env)
-        with bus.open_session(bus.loopback(port, mode="router", listen=True)) as session:
+        with LoopbackSystem(Path(tmp) / "logs") as system:
+            session = system.session
             session.declare_subscriber(keys.command, lambda s: stamps.append(time.perf_counter()))
 
             def on_status(sample: zenoh.Sample) -> None:
@@ -402,32 +374,16 @@ def _control_rate(env: Any, tube_bytes: bytes, seconds: float) -> dict[str, Any]
 
             session.declare_subscriber(keys.status, on_status)
             session.declare_queryable(keys.tube, lambda q: q.reply(keys.tube, tube_bytes))
-            connect = [
-                "--mode",
-                "client",
-                "--connect",
-                f"tcp/127.0.0.1:{port}",
-                "--no-multicast",
-                "--connect-timeout",
-                "10",
-                "--log-level",
-                "WARNING",
-            ]
-            code = "import sys; from pft.cli import main; sys.exit(main(sys.argv[1:]))"
-            sim = _child(code, "sim", "--environment", str(env_path), *connect)
-            daemon = _child(code, "executor", *connect)
-            try:
-                missing = bus.wait_alive(session, "athlete", ["executor", "robot"], timeout=30.0)
-                if missing:
-                    raise RuntimeError(f"{sorted(missing)} did not come up")
-                session.put(keys.tube, tube_bytes)
-                time.sleep(2.0)
-                stamps.clear()
-                modes.clear()
-                time.sleep(seconds)
-                window = list(stamps)
-            finally:
-                _stop([sim, daemon])
+            quiet = ("--log-level", "WARNING")
+            system.start("sim", system.client("sim", "--environment", str(env_path), *quiet))
+            system.start("executor", system.client("executor", *quiet))
+            system.wait_alive(["executor", "robot"], timeout=30.0, robot="athlete")
+            session.put(keys.tube, tube_bytes)
+            time.sleep(2.0)
+            stamps.clear()
+            modes.clear()
+            time.sleep(seconds)
+            window = list(stamps)
     t = np.array(window)
     edges = np.arange(t[0], t[-1], 1.0) if t.size else np.array([])
     counts = np.array([np.count_nonzero((t >= a) & (t < a + 1.0)) for a in edges[:-1]])

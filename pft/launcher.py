@@ -139,12 +139,13 @@ class Processes:
             raise KeyError(f"no process named {name!r}; started: {sorted(self._by_name)}")
         return self._by_name[name]
 
-    def start(self, name: str, argv: Sequence[str]) -> None:
+    def start(self, name: str, argv: Sequence[str], cwd: Path | None = None) -> None:
         """Start ``argv`` as process ``name``, in a process group of its own.
 
         Args:
             name: the process's name in this set (also its log's name).
             argv: the command line, e.g. ``pft_command("sim", ...)``.
+            cwd: its working directory (None: this process's).
 
         Raises:
             RuntimeError: a process of that name is still running.
@@ -159,6 +160,7 @@ class Processes:
                 stderr=subprocess.STDOUT,
                 stdin=subprocess.DEVNULL,
                 env=dict(os.environ, PYTHONUNBUFFERED="1"),
+                cwd=cwd,
                 start_new_session=True,
             )
         except OSError:
