@@ -1,15 +1,10 @@
 """The executor's configuration: one frozen dataclass, validated on construction.
 
 Units are SI throughout (s, m, rad). Cost weights are dimensionless multipliers of terms that
-are each written in natural units (see :mod:`executor.objectives`); the defaults were tuned on
-ATHLETE and the Panda arm with the benchmark and the recovery harness.
-
-The control period ``dt`` is also the spacing of the horizon's nodes, so the previous solution
-shifts by exactly one node every tick (warm start). 0.02 s (50 Hz) with ``horizon = 10`` looks
-0.2 s ahead: enough for joints whose acceleration limits (ATHLETE: 0.6 to 1 rad/s^2) change
-their velocity by at most 0.2 rad/s in that time; the terminal braking rows
-(:mod:`executor.constraints.joint_limits`) make up for the short look-ahead at the position
-limits.
+are each written in natural units (see :mod:`executor.objectives`). The control period ``dt``
+is also the spacing of the horizon's nodes, so the previous solution shifts by exactly one node
+every tick. How the defaults were chosen (horizon length, tuning): ``docs/mpc.md``; the clock's
+and the approach's fields: ``docs/tube_clock.md``.
 """
 
 from __future__ import annotations
@@ -76,7 +71,7 @@ class ExecutorConfig:
             tube's radius in its narrowest direction (0 turns that off), and a joint moving
             at v travels about ``v * servo_lag`` beyond its braking distance before it stops
             (the stopping points of :class:`executor.objectives.BrakingObjective` and of the
-            clock, :mod:`executor.controller`).
+            clock, :mod:`executor.clock`).
         approach_speed: cruise speed of the straight approach to the tube's first node [m/s].
         approach_accel: acceleration of the straight approach [m/s^2].
         approach_tolerance: the approach ends when the tool's Mahalanobis distance to the first

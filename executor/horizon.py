@@ -3,14 +3,8 @@
 **Who moves how.** Of the robot's three groups of degrees of freedom
 (:class:`executor.structure.RobotStructure`), the *tool chain* gets a free position at every
 horizon node; the *floating base* moves with one twist ``nu`` held over the horizon; the *other
-joints* each move with one velocity ``omega`` held over the horizon.
-
-Holding the base twist and the stance legs' velocities over the horizon is *move blocking*:
-these degrees of freedom are meant to stand still, and only move to correct a wheel's drift or
-bring the chassis back after a push, so a constant velocity over 0.2 s loses nothing that
-matters and keeps the QP small (106 variables for ATHLETE at N = 10 instead of 430), which is
-what lets one tick meet its 1.5 ms budget. Their limits still hold at every node exactly:
-positions move linearly, so they are extreme at the horizon's end.
+joints* each move with one velocity ``omega`` held over the horizon (*move blocking*; why:
+``docs/mpc.md``).
 
 **Decision vector** ``x`` (:class:`Layout`), for nodes k = 1..N at times ``k * dt``::
 

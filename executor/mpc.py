@@ -5,24 +5,16 @@ the measured configuration (forward kinematics of the tool and the stance frames
 stance Jacobians, once) and then :meth:`TubeMPC.solve` with the tick's
 :class:`~executor.horizon.HorizonProblem`:
 
-1. **Shift.** The previous solution, moved one node earlier and re-expressed from the new
-   measured configuration (node k's tool-chain displacement becomes ``dq_{k+1} - dq_1``, the
-   last node extrapolated at constant velocity; the base twist and other velocities kept), is
-   the linearisation point ``x_bar`` and OSQP's warm start. Without a previous solution (first
-   tick, after a failure) ``x_bar`` is the joints' braking profile.
-2. **Linearise.** At every node, ``q_bar_k = integrate(q0, tangent_k(x_bar))`` gives the tool
-   position and its Jacobian (LOCAL_WORLD_ALIGNED) with respect to the tool-chain joints and
-   the base, from :meth:`robot_models.Kinematics.frame_kinematics_at` (the tool's chain only,
-   unchecked: the measured configuration was checked once, and checking each node's would
-   cost more than its kinematics), so the one :class:`robot_models.Kinematics` of the MPC owns
-   every Pinocchio data. An eleventh point, the stopping configuration of the last node
-   (:class:`executor.objectives.BrakingObjective`), linearises the tool's stopping point.
+1. **Shift.** The previous solution moved one node earlier (:meth:`TubeMPC.shifted_plan`), or
+   without one the joints' braking profile (:meth:`TubeMPC.braking_guess`), is the
+   linearisation point ``x_bar`` and OSQP's warm start.
+2. **Linearise.** The tool's position and Jacobian at every node's
+   ``integrate(q0, tangent_k(x_bar))`` and at the stopping configuration after the last node
+   (:meth:`TubeMPC.linearize`, through the MPC's one :class:`robot_models.Kinematics`).
 3. **Update and solve** the fixed-pattern QP (:mod:`executor.qp`) built from the constraint
    terms (:mod:`executor.constraints`) and the objectives (:mod:`executor.objectives`).
 
-Linearising the base columns at ``q_bar_k`` while the decision is a tangent displacement at
-``q0`` is exact to first order: the two tangent frames differ by the base rotation over the
-horizon, a few milliradians.
+The formulation and the reasons behind it: ``docs/mpc.md``.
 """
 
 from __future__ import annotations

@@ -1,9 +1,7 @@
 """The approach planner: a joint path to the tube's first node, planned by CasADi and IPOPT.
 
-The linearised QP brings the tool to the tube's first node by itself when the way there is
-short and clear. When it is not (the controller sees the direct approach stall, or is told to
-plan first), :class:`ApproachPlanner` solves, from the measured configuration ``q0``, for
-``K`` waypoints ``q^m = integrate(q0, d^m)`` (tangent displacements ``d^m``, m = 1..K):
+:class:`ApproachPlanner` solves, from the measured configuration ``q0``, for ``K`` waypoints
+``q^m = integrate(q0, d^m)`` (tangent displacements ``d^m``, m = 1..K):
 
     minimise   sum_m |W (d^m - d^{m-1})|^2 + w_posture |q^K - q_posture|^2      (d^0 = 0)
     subject to every joint of every waypoint within its position limits (a joint already
@@ -12,14 +10,13 @@ plan first), :class:`ApproachPlanner` solves, from the measured configuration ``
                the tool at the last waypoint inside the first node's ellipsoid shrunk to
                ``approach_tolerance / 2`` of its radius,
 
-with ``W = diag(1 / v_max)`` (so a segment's cost is its duration squared at full speed) and
-the forward kinematics of :class:`executor.reference.CasadiKinematics`. The path is then timed
-with one trapezoidal profile of the path parameter whose speed and acceleration keep every
-joint within ``0.8`` of its velocity and acceleration limits on every segment, and the tool
-within ``approach_speed`` and ``approach_accel`` (as on a straight approach).
-
-If IPOPT finds no such path, the tube's first node is out of reach and the controller reports
-``unreachable``; this is also the executor's inverse-kinematics reachability test.
+with ``W = diag(1 / v_max)`` on the joints (10 on the floating base) and the forward kinematics
+of :class:`executor.reference.CasadiKinematics`. The path is then timed with one trapezoidal
+profile of the path parameter whose speed and acceleration keep every joint within
+:data:`SPEED_FRACTION` of its velocity and acceleration limits on every segment, and the tool
+within ``approach_speed`` and ``approach_accel``. When IPOPT finds no such path,
+:meth:`ApproachPlanner.plan` raises :class:`executor.errors.PlanningError`. When and why the
+executor plans: ``docs/tube_clock.md`` (the approach).
 """
 
 from __future__ import annotations

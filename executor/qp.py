@@ -3,12 +3,10 @@
 :class:`QP` only stacks: it asks every term for its values, sums the objectives, stacks the
 constraints' rows, and hands OSQP the result. The first solve sets OSQP up
 (``osqp.OSQP().setup``); every later one calls ``update(q=, l=, u=, Px=, Ax=)`` with values in
-the same fixed sparsity pattern (so OSQP keeps its symbolic factorisation and only refactors
-numerically) and warm-starts from the caller's guess, which the MPC makes by shifting the
-previous solution one node.
-
-The index maps from the terms' coordinate entries to OSQP's compressed-column storage are
-computed once; an update is then a ``numpy.bincount`` per matrix.
+the same fixed sparsity pattern and warm-starts from the caller's guess (the MPC's shifted
+previous solution). The index maps from the terms' coordinate entries to OSQP's
+compressed-column storage are computed once; an update is then a ``numpy.bincount`` per
+matrix. Why, and when a capped solve is used: ``docs/mpc.md`` (the QP and OSQP).
 """
 
 from __future__ import annotations

@@ -1,13 +1,12 @@
 """The exact reference: the MPC horizon as a nonlinear program (CasADi, IPOPT).
 
-The QP of :mod:`executor.mpc` linearises the kinematics and replaces every tube ellipsoid by an
-inscribed polytope. :class:`ReferenceProgram` solves the *same horizon* without either
-approximation:
+:class:`ReferenceProgram` solves the same horizon as the QP of :mod:`executor.mpc`, without
+its linearised kinematics and inscribed polytopes:
 
 - the same decision vector (:class:`executor.horizon.Layout`) and the same linear joint-limit
   rows and bounds (:class:`executor.constraints.JointLimitConstraint`);
 - the same smoothness, posture and slack costs (their Hessian and linear part are taken from
-  the QP's own objective terms, which are exact: they do not depend on the linearisation);
+  the QP's own objective terms, which do not depend on the linearisation);
 - the tool position at every node from *nonlinear* forward kinematics, ``p(q0 (+) tangent_k)``,
   in the tracking cost and in the *true* ellipsoid constraints
   ``|L_k^-1 (p_k - mu_k)|^2 / r^2 <= (1 + s_k)^2`` (same slack meaning as the QP's rows);
@@ -17,13 +16,12 @@ approximation:
 - the stance frames' exact displacement over the first interval,
   ``p_i(q_1) - p_i(q0) = dt w_i``, for the QP's velocity rows ``J_i x = w_i``.
 
-**Forward kinematics in CasADi** (:class:`CasadiKinematics`). Pinocchio's CasADi bindings are
-not in the Pinocchio wheel, so the kinematic tree is rebuilt from the model:
+:class:`CasadiKinematics` is forward kinematics in CasADi, rebuilt from the Pinocchio model:
 ``oMi[j] = oMi[parent(j)] * jointPlacements[j] * M_j(q_j)`` with ``M_j`` a rotation about the
 joint axis (Rodrigues) or a translation along it, a free-flyer root from its position and
-quaternion, and ``oMf = oMi[parentJoint] * frame.placement``. The tangent step of a free flyer
-is Pinocchio's: ``M0 * exp6(v)`` (so ``integrate`` agrees), with the series form of the
-exponential's coefficients near zero rotation. A test checks it against Pinocchio numerically.
+quaternion, and ``oMf = oMi[parentJoint] * frame.placement``; the tangent step of a free flyer
+is Pinocchio's ``M0 * exp6(v)`` (:func:`exp6`). Why it exists: ``docs/mpc.md`` (the exact
+reference).
 """
 
 from __future__ import annotations

@@ -7,22 +7,16 @@ Rows, for every tool-chain joint j and node k = 1..N (``dq_0 = 0``, ``v_0 = v_re
     acceleration  -a_max            <= (v_k - v_{k-1}) / dt                <= a_max
     braking       q_min - q0        <= dq_N + c (dq_N - dq_{N-1}) / dt     <= q_max - q0
 
-with ``c = v_max / (2 a_max)``. The braking row makes up for the short horizon: a joint that
-ends the horizon at velocity v needs ``v^2 / (2 a_max) <= c |v|`` to stop, so meeting it means
-the joint can always brake to rest before its limit, whatever comes after the horizon.
+with ``c = v_max / (2 a_max)`` (meeting the braking row, the joint can brake to rest before its
+limit after the horizon). For an other joint (constant velocity ``omega`` over the horizon)
+all of these reduce to one interval on ``omega``: ``|omega| <= v_max``,
+``|omega - v_ref| <= a_max dt`` and ``q_min <= q0 + (N dt + c) omega <= q_max``.
 
-For an other joint (constant velocity ``omega`` over the horizon) all of these reduce to one
-interval on ``omega``: ``|omega| <= v_max``, ``|omega - v_ref| <= a_max dt`` and
-``q_min <= q0 + (N dt + c) omega <= q_max`` (positions move linearly, so the last node and the
-braking point are the extremes).
-
-**Feasible from anywhere** (pink's issue 206: a state outside the limits made its QP
-infeasible). The joints' *braking profile* (:func:`braking_profile`: decelerate from ``v_ref``
-at ``a_max`` to rest) always meets the velocity and acceleration rows, because ``v_ref`` is
-within the velocity limits. Each position-type bound is widened, only when needed, to contain
-the braking profile's value: a joint beyond its upper limit may not move further up than its
-braking motion takes it, and may move down freely. Within the limits (and able to brake before
-them) nothing is widened. So the joint rows always have a solution.
+Each position-type bound is widened, only when needed, to contain the value of the joints'
+*braking profile* (:func:`braking_profile`: decelerate from ``v_ref`` at ``a_max`` to rest),
+which always meets the velocity and acceleration rows; so the rows have a solution from any
+state, also one outside the limits. Rows implied by the acceleration rows get infinite bounds.
+Why: ``docs/mpc.md`` (joint limits, feasible from anywhere).
 """
 
 from __future__ import annotations

@@ -5,15 +5,13 @@ For every stance frame i, three equality rows on the frame's velocity over the h
     J_i,base nu + J_i,other omega + J_i,tool dq_1 / dt = w_i
 
 with the Jacobians of the frame at the measured configuration (Pinocchio,
-LOCAL_WORLD_ALIGNED, so the rows are world-axis velocities [m/s]). Only the columns of the
-joints that move the frame enter (from the kinematic tree), so ATHLETE's wheel i couples the
-base twist with its own leg's six joints. The target ``w_i`` is zero but for a drift
-correction: a wheel found ``e`` away from where it stood when the executor started is driven
-back at ``-stance_gain * e``, capped at ``stance_max_speed`` (so the correction stays well
-within what the legs can do in one tick and the rows stay feasible).
-
-Move blocking (see :mod:`executor.horizon`) holds ``nu`` and ``omega`` over the horizon, so a
-wheel satisfying the rows at the first node is held at every node to first order.
+LOCAL_WORLD_ALIGNED, so the rows are world-axis velocities [m/s], scaled by
+:data:`ROW_SCALE`). Only the columns of the joints that move the frame enter (from the
+kinematic tree). The target ``w_i`` is zero but for a drift correction
+(:func:`stance_velocity_target`): a wheel found ``e`` away from where it stood when the
+executor started is driven back at ``-stance_gain * e``, capped at ``stance_max_speed``. Move
+blocking (:mod:`executor.horizon`) holds ``nu`` and ``omega`` over the horizon. Why:
+``docs/mpc.md`` (the stance wheels held still).
 """
 
 from __future__ import annotations
@@ -49,8 +47,7 @@ def stance_velocity_target(
 
 
 ROW_SCALE = 1e3
-"""The stance rows are written in mm/s, so OSQP's absolute tolerance (1e-4 by default) allows a
-wheel 1e-4 mm/s: a drift of microns over a whole task."""
+"""The stance rows' scale: they are written in mm/s (see ``docs/mpc.md`` for OSQP's tolerance)."""
 
 
 class StanceConstraint(ConstraintTerm):

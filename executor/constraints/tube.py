@@ -1,37 +1,21 @@
 """The tool inside the tube: a polytope inscribed in each node's ellipsoid, with an L1 slack.
 
 The tube at node k is the ellipsoid ``E_k = {p : (p - mu_k)^T Sigma_k^-1 (p - mu_k) <= r^2}``
-with ``r^2 = chi2_3(alpha)``. OSQP has no cone constraints, so the QP keeps the tool in a
-polytope ``P_k`` inside ``E_k``. In the normalised coordinates ``u = L_k^-1 (p - mu_k) / r``
-(``Sigma_k = L_k L_k^T``, Cholesky) the ellipsoid is the unit ball ``B`` and the polytope is
+with ``r^2 = chi2_3(alpha)``. In the normalised coordinates ``u = L_k^-1 (p - mu_k) / r``
+(``Sigma_k = L_k L_k^T``, Cholesky) the ellipsoid is the unit ball and the QP keeps the tool in
+the polytope
 
     P = {u : n_j^T u <= h'  for j = 1..m}
 
-for fixed unit normals ``n_j`` (:func:`polytope_normals`: the cube's 6 face normals, the
-icosahedron's 12 vertices, those plus the dodecahedron's 20, or the 42 points of the
-once-subdivided icosahedron) and ``h' = (1 - margin) h*``, ``h*`` from
-:func:`inscribed_offset`. The rows of node k, for the linearised tool position ``p_k``, are
+for fixed unit normals ``n_j`` (:func:`polytope_normals`) and ``h' = (1 - margin) h*``, ``h*``
+from :func:`inscribed_offset`, the largest offset for which ``P`` lies inside the ball. The
+rows of node k, for the linearised tool position ``p_k``, are
 
     n_j^T L_k^-1 (p_k - mu_k) / r - h' s_k <= h',      s_k >= 0,
 
-so with slack ``s_k`` the tool is in ``(1 + s_k) P``.
-
-**Inscribed: the proof.** Let ``C = conv{n_j}``, and suppose the origin is inside C (true of
-every set here: it is symmetric). Write C by its facets, ``C = {x : f_F^T x <= d_F}`` with
-unit ``f_F`` and ``d_F > 0``, and let ``h* = min_F d_F``. ``P_1 = {u : n_j^T u <= 1}`` is the
-polar set of C; it is bounded because the origin is interior to C, and its vertices are the
-points ``f_F / d_F``, one per facet of C. A bounded polytope is the convex hull of its
-vertices and the norm is convex, so ``max_{u in P_1} |u| = max_F 1 / d_F = 1 / h*``. Hence
-``P_h = h P_1`` lies in the ball of radius ``h / h*``, and for ``h' <= h*`` in B. So a node
-with zero slack has ``|u| <= 1``, i.e. ``(p - mu)^T Sigma^-1 (p - mu) = r^2 |u|^2 <= r^2``:
-the tool is inside the ellipsoid. With slack, ``u`` is in ``(1 + s) P_h'`` and so
-``|u| <= 1 + s``. (Equivalently: every unit vector e is within angle ``acos h*`` of some
-``n_j``, so ``e^T u = |u|`` forces ``n_j^T u >= h* |u|``.) :func:`polytope_vertices` lists
-the vertices, and the tests check them and the QP's zero-slack solutions against the
-ellipsoid.
-
-``h*`` is 0.577 (6 faces), 0.795 (12), 0.923 (32), 0.934 (42): the polytope contains the ball
-of radius ``h*``, so it loses at most ``1 - h*`` of the radius in its worst direction.
+so with slack ``s_k`` the tool is in ``(1 + s_k) P``, at most ``1 + s_k`` radii from the mean.
+:func:`polytope_vertices` lists the polytope's vertices. The proof that ``P`` is inscribed, and
+``h*`` of each normal set: ``docs/mpc.md`` (the tube rows).
 """
 
 from __future__ import annotations
