@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 EFFECTOR = "effector"
-"""Name of the robot's point in demonstrations (DESIGN.md)."""
+"""Name of the robot's point in demonstrations (``docs/formats.md``)."""
 
 OrientationKind = Literal["yaw", "quaternion"]
 

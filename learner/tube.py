@@ -30,6 +30,9 @@ from learner.errors import EnvironmentFileError, TubeError
 from learner.io.environment_file import environment_from_obj, environment_to_obj
 from learner.io.safe_json import clip_repr, finite_float, float_array
 
+SCHEMA = "pft.tube/1"
+"""The value of the ``schema`` member of every tube JSON (:mod:`learner.io.tube_file`)."""
+
 UNIT_QUATERNION_TOL = 1e-6
 """Largest accepted ``| |q| - 1 |`` of the quaternions of an orientation tube."""
 
@@ -242,8 +245,6 @@ class Tube:
         Everything but ``created`` is hashed, so the same tube learned twice has the same id
         and any change of content (a number, a label, the environment) gives another one.
         """
-        from learner.io.tube_file import tube_to_obj  # the format module imports this one
-
         obj = tube_to_obj(self)
         del obj["created"]
         canonical = json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False)
@@ -252,12 +253,36 @@ class Tube:
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Tube):
             return NotImplemented
-        from learner.io.tube_file import tube_to_obj  # the format module imports this one
-
         return tube_to_obj(self) == tube_to_obj(other)
 
     def __hash__(self) -> int:
         return hash(self.id())
+
+
+def tube_to_obj(tube: Tube) -> dict[str, Any]:
+    """The JSON value of a tube (a new dict; members in the order the file format writes them).
+
+    The tube's identity (:meth:`Tube.id`, ``==``) is this value; :mod:`learner.io.tube_file`
+    writes it as bytes.
+    """
+    obj: dict[str, Any] = {
+        "schema": SCHEMA,
+        "label": tube.label,
+        "dt": tube.dt,
+        "dimension": tube.dim,
+        "frame": tube.frame,
+        "n_demonstrations": tube.n_demonstrations,
+        "created": tube.created,
+        "key_steps": list(tube.key_steps),
+        "variables": copy.deepcopy(tube.variables),
+        "environment": environment_to_obj(tube.environment),
+    }
+    if tube.orientation is not None:
+        obj["orientation"] = copy.deepcopy(tube.orientation)
+    obj["contact"] = tube.contact.astype(int).tolist()
+    obj["mean"] = tube.mean.tolist()
+    obj["covariance"] = tube.covariance.tolist()
+    return obj
 
 
 def _check_variable(var: Any, where: str, n_keys: int, d: int, env: Environment) -> None:

@@ -15,16 +15,14 @@ import time
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Final
+from typing import Any, Final
 
 import numpy as np
 import zenoh
 
 from pft import codec
+from pft.demo_settings import DemoSettings
 from pft.launcher import SHUTDOWN_LIMIT, Stopped
-
-if TYPE_CHECKING:
-    from pft.demo import DemoSettings
 
 REPORT_SCHEMA: Final = "pft.demo/1"
 """Schema of ``OUT/report.json``."""

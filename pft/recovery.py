@@ -49,8 +49,8 @@ from executor.state import Status
 from pft.errors import PftError
 from pft.sim.disturbance import ChassisPush, Disturbance, JointImpulse, ToolForce, to_dict
 from pft.sim.plant import Plant, PlantConfig
+from robot_models import FloatArray
 
-FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
 SIZE_CLASSES: Final[dict[str, tuple[float, float]]] = {

@@ -3,11 +3,11 @@
 No public URDF of the first-generation ATHLETE (JPL, 2005) exists. This table holds every number
 the model is made of; :mod:`robot_models.athlete_urdf` writes ``urdf/athlete.urdf`` from it and
 :mod:`robot_models.athlete` computes the named configurations from it. Values are marked as in
-``ATHLETE.md``: **[S]** a fact from a public source, **[E]** an estimate, plus **[D]** a design
+``docs/athlete.md``: **[S]** a fact from a public source, **[E]** an estimate, plus **[D]** a design
 choice of this model (a pose, a shape used for drawing and inertia) that is not a property of the
 real robot.
 
-Sources (as in ATHLETE.md):
+Sources (as in ``docs/athlete.md``):
 
 - S1: JPL/Caltech URDFs of the second-generation robot (Apache-2.0), repository
   gkjohnson/urdf-loaders, ``urdf/T12/urdf/T12.URDF`` and ``urdf/TriATHLETE/urdf/TriATHLETE.URDF``.
@@ -26,19 +26,19 @@ thigh [S1]), knee pitch KP (y), knee roll KR (x, the shin's long axis, at KP [S1
 (y), ankle roll AR (x, the foot's long axis, at AP), then the wheel centre / tool adapter frame
 ``limb{i}_tool``. In the zero pose every limb is straight, horizontal and points radially out.
 
-Changed [E] values (ATHLETE.md allows it with the reason written next to the value):
+Changed [E] values (an estimate changes only with its reason written next to it):
 
-- **thigh 0.43 -> 0.59 m, shin 0.40 -> 0.55 m, foot 0.37 -> 0.50 m.** ATHLETE.md took half of
-  the second-generation segments (T12 thigh 0.8627 m, shin 0.7982 m; TriATHLETE foot 0.732 m)
+- **thigh 0.43 -> 0.59 m, shin 0.40 -> 0.55 m, foot 0.37 -> 0.50 m.** The first estimate took half
+  of the second-generation segments (T12 thigh 0.8627 m, shin 0.7982 m; TriATHLETE foot 0.732 m)
   after S5. With those the highest the chassis top can ever be is wheel radius + thigh + shin +
   foot + deck = 0.25 + 1.20 + 0.15 = 1.60 m (every leg vertical), which contradicts the sourced
   S4 "maximum standing height of just over 2 m". We scale the second-generation segments instead
   by the ratio of the hip circles, 1.375 m (S4) / 1.998 m (T12's hip-yaw axes, S1) = 0.688:
   0.594, 0.549, 0.504 m, rounded to 0.59, 0.55, 0.50 m. The maximum standing height is then
   0.25 + 0.59 + 0.55 + 0.50 + 0.15 = 2.04 m: just over 2 m, as S4 says, without being fitted to
-  it. Masses are kept (they already are the full T12 masses, ATHLETE.md).
-- No other [E] value is changed. Values that ATHLETE.md does not give (chassis deck thickness,
-  beam and link radii, wheel width) are new [E]/[D] entries below.
+  it. Masses are kept (they already are the full T12 masses).
+- No other [E] value is changed. Values that the first estimate did not give (chassis deck
+  thickness, beam and link radii, wheel width) are new [E]/[D] entries below.
 
 Standing height is defined as the height of the chassis top (the cargo deck) above flat ground.
 

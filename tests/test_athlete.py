@@ -92,7 +92,8 @@ def test_table_holds_the_athlete_md_values():
 def test_changed_lengths_are_documented_and_reach_just_over_2_m():
     for name, old in (("thigh_length", "0.43"), ("shin_length", "0.40"), ("foot_length", "0.37")):
         assert "changed" in SOURCES[name] and old in SOURCES[name]
-    # the ATHLETE.md lengths cannot lift the deck above 0.25 + 1.20 + 0.15 = 1.60 m
+    # the first estimate's lengths (half the second generation's) cannot lift the deck above
+    # 0.25 + 1.20 + 0.15 = 1.60 m
     old = dataclasses.replace(PARAMS, thigh_length=0.43, shin_length=0.40, foot_length=0.37)
     assert old.max_standing_height == pytest.approx(1.60)
     # the scaled lengths: T12 / TriATHLETE segments x 1.375 / 1.998

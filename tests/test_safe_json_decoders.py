@@ -20,8 +20,8 @@ from learner.errors import DatasetError, DemonstrationError, EnvironmentFileErro
 from learner.io.demo_files import normalize_quaternions, read_demonstration
 from learner.io.environment_file import environment_from_json
 from learner.io.lasa import read_lasa
-from learner.io.tube_file import tube_from_json, tube_to_obj
-from learner.tube import Tube
+from learner.io.tube_file import tube_from_json
+from learner.tube import Tube, tube_to_obj
 from pft import codec
 from pft.sim import disturbance as dist
 

@@ -1,4 +1,4 @@
-"""Demonstration CSV files: read, check and write the contract of DESIGN.md.
+"""Demonstration CSV files: read, check and write the contract of ``docs/formats.md``.
 
 One file per demonstration, a header row, then one row per sample::
 

@@ -1,7 +1,7 @@
 """Environment JSON: the points of interest other than the effector at one instant.
 
-The contract of DESIGN.md: a JSON object with one entry per point, either a bare position or
-a position with an orientation::
+The contract of ``docs/formats.md``: a JSON object with one entry per point, either a bare position
+or a position with an orientation::
 
     {"box": [2.0, 3.5], "bin": [7.1, 1.2], "x": [5, 5]}
     {"box": {"position": [2.0, 3.5], "yaw": 0.3}}

@@ -10,7 +10,6 @@ bytes are a file (:func:`write_tube`, :func:`read_tube`) and the Zenoh payload o
 
 from __future__ import annotations
 
-import copy
 import functools
 import json
 import math
@@ -23,40 +22,15 @@ import numpy as np
 
 from learner.errors import LearnerError, TubeError
 from learner.io.atomic import atomic_write
-from learner.io.environment_file import environment_from_obj, environment_to_obj
+from learner.io.environment_file import environment_from_obj
 from learner.io.safe_json import clip_repr, float_array, load_json
-from learner.tube import Tube
-
-SCHEMA = "pft.tube/1"
-"""The value of the ``schema`` member of every tube this module writes and reads."""
+from learner.tube import SCHEMA, Tube, tube_to_obj
 
 DEFAULT_MAX_BYTES = 64 * 1024 * 1024
 """Largest tube payload accepted by default [bytes]: 64 MiB, about 250 000 steps of a 3-D tube
 (a step of full-precision floats takes about 265 bytes of JSON)."""
 
 _MAX_MESSAGE = 240
-
-
-def tube_to_obj(tube: Tube) -> dict[str, Any]:
-    """The JSON value of a tube (a new dict; members in the order they are written)."""
-    obj: dict[str, Any] = {
-        "schema": SCHEMA,
-        "label": tube.label,
-        "dt": tube.dt,
-        "dimension": tube.dim,
-        "frame": tube.frame,
-        "n_demonstrations": tube.n_demonstrations,
-        "created": tube.created,
-        "key_steps": list(tube.key_steps),
-        "variables": copy.deepcopy(tube.variables),
-        "environment": environment_to_obj(tube.environment),
-    }
-    if tube.orientation is not None:
-        obj["orientation"] = copy.deepcopy(tube.orientation)
-    obj["contact"] = tube.contact.astype(int).tolist()
-    obj["mean"] = tube.mean.tolist()
-    obj["covariance"] = tube.covariance.tolist()
-    return obj
 
 
 def tube_to_json(tube: Tube) -> bytes:

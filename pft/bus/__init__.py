@@ -11,7 +11,7 @@
 - :mod:`pft.bus.router`: :func:`run_router`;
 - :mod:`pft.bus.errors`: :class:`BusError` (a :class:`pft.errors.PftError`) and its subclasses.
 
-Key expressions (DESIGN.md), for a robot name such as ``athlete``:
+Key expressions, for a robot name such as ``athlete``:
 
 =====================  ===========================  ============================================
 key                    from -> to                   payload

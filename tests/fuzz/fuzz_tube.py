@@ -48,7 +48,7 @@ from learner.demonstration import Environment
 from learner.errors import LearnerError, TubeError
 from learner.io import tube_file
 from learner.io.environment_file import environment_from_json
-from learner.tube import Tube
+from learner.tube import SCHEMA, Tube, tube_to_obj
 
 TUBE_SOURCE = "fuzz:pft/athlete/tube"
 """The source name the decoder is given; every rejection must name it."""
@@ -123,7 +123,7 @@ def tubes(draw: st.DrawFn) -> Tube:
 def tube_docs(draw: st.DrawFn) -> Doc:
     """A valid tube document: the writer's layout, or the same object re-encoded."""
     made = draw(tubes())
-    obj = tube_file.tube_to_obj(made)
+    obj = tube_to_obj(made)
     layout = draw(st.sampled_from(["writer", "compact", "indented", "sorted"]))
     if layout == "writer":
         payload = tube_file.tube_to_json(made)
@@ -278,7 +278,7 @@ def tube_decoder() -> Decoder:
     docs = tube_docs()
     rules = JsonRules(
         schema_key="schema",
-        schema_value=tube_file.SCHEMA,
+        schema_value=SCHEMA,
         finite_only=True,
         duplicates_rejected=True,
         cap=tube_file.DEFAULT_MAX_BYTES,

@@ -23,7 +23,7 @@ from learner.errors import DatasetError, DemonstrationError, EnvironmentFileErro
 from learner.io.demo_files import read_demonstration
 from learner.io.environment_file import environment_from_json
 from learner.io.lasa import read_lasa
-from learner.io.tube_file import tube_to_obj
+from learner.tube import tube_to_obj
 
 T = TypeVar("T")
 
