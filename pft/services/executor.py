@@ -25,8 +25,7 @@ daemon stops trusting it: every ``dt`` it sends a braking command (the executor'
 targets scaled towards zero with one common factor, none faster than its acceleration limit,
 positions advanced from the last command and held inside the position limits) and reports
 ``mode = "decelerating"`` with the state's age in ``last_error``. Once the velocities are zero
-it holds the last position. When
-states come back, it resumes from the measured state.
+it holds the last position. When states come back, it resumes from the measured state.
 
 **Shutdown.** SIGTERM or SIGINT sets a flag the loop checks at least every 20 ms: the loop
 returns, the subscriptions, liveliness token and session are closed, and the process exits
