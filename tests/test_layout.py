@@ -16,6 +16,7 @@ module's package, and imports inside functions, under ``TYPE_CHECKING`` and thro
 from __future__ import annotations
 
 import ast
+import os
 import re
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -41,10 +42,13 @@ SKIPPED_FOLDERS = {"__pycache__", "demo_out", "bench_out", "build", "dist", "nod
 TEXT_SUFFIXES = {".py", ".md", ".toml", ".cfg", ".ini", ".txt", ".json5", ".sh", ".service"}
 """Files searched for references to a folder beside the clone (besides ``Makefile``)."""
 
+FOLDER = "shared"
+"""The name of the folder of the project's makers that lies beside their clone."""
+
 BESIDE_THE_CLONE = (
-    re.compile(r"\.\.[/\\]shared\b"),  # ../shared/...
-    re.compile(r"(?<![\w./-])shared/"),  # shared/datasets, "(shared/ next to the clone)"
-    re.compile(r"""["']shared["']"""),  # parent / "shared" / ...
+    re.compile(r"\.\.[/\\]" + FOLDER + r"\b"),  # the parent folder, then the folder
+    re.compile(r"(?<![\w./-])" + FOLDER + "/"),  # the folder as the start of a path
+    re.compile(r"""["']""" + FOLDER + r"""["']"""),  # the folder as a path component string
 )
 """How a reference to the ``shared`` folder beside the clone is written."""
 
@@ -170,7 +174,8 @@ def test_no_file_refers_to_a_folder_beside_the_clone() -> None:
         for number, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
             if any(p.search(line) for p in BESIDE_THE_CLONE):
                 found.append(f"{path.relative_to(ROOT)}:{number}: {line.strip()[:120]}")
-    assert not found, _report("a clone must stand alone; these refer to ../shared", found)
+    message = f"a clone must stand alone; these refer to {os.pardir}/{FOLDER}"
+    assert not found, _report(message, found)
 
 
 MARKDOWN_LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)\)")
@@ -244,9 +249,10 @@ def test_the_folder_pattern_by_hand() -> None:
     def refers(line: str) -> bool:
         return any(p.search(line) for p in BESIDE_THE_CLONE)
 
-    assert refers("see `../shared/DESIGN.md`")
-    assert refers('ROOT.parent / "shared" / "datasets"')
-    assert refers("the dataset lies beside the project (shared/ next to the clone)")
-    assert refers('Path("x") / "shared/datasets/lasa"')
+    up = f"{os.pardir}/{FOLDER}"
+    assert refers(f"see `{up}/DESIGN.md`")
+    assert refers(f'ROOT.parent / "{FOLDER}" / "data"')
+    assert refers(f"the data set lies beside the project ({FOLDER}/ next to the clone)")
+    assert refers(f'Path("x") / "{FOLDER}/data/lasa"')
     assert not refers("Zenoh's shared memory is off")
     assert not refers("pft/bus/shared_state.py, /dev/shm/ and learner/shared/ stay allowed")
