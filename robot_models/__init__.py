@@ -1,7 +1,9 @@
 """robot_models: the 36-joint ATHLETE in Pinocchio and robots of example-robot-data.
 
-- :func:`load` (``"athlete"``, ``"panda"``, ``"ur5"``, ``"ur10"``) returns a :class:`Robot`:
-  the Pinocchio model, tool and stance frames, joint limits and named configurations.
+- :func:`load` (a name of :func:`available`, or the path of a robot file) returns a
+  :class:`Robot`: the Pinocchio model, tool and stance frames, joint limits and named
+  configurations. Robot files (TOML, ``docs/robots.md``) are read by
+  :mod:`robot_models.robot_file`; the built-in robots are the files in ``robot_models/robots/``.
 - :class:`Kinematics` owns a robot's ``pin.Data``: forward kinematics, frame Jacobians, centre
   of mass, integration on the configuration manifold.
 - :func:`solve_positions`: damped least-squares position IK of several frames at once.
@@ -13,6 +15,7 @@ from robot_models.errors import (
     ConfigurationError,
     IKError,
     ModelFileError,
+    RobotFileError,
     RobotModelError,
     UnknownConfiguration,
     UnknownFrame,
@@ -32,6 +35,7 @@ __all__ = [
     "Kinematics",
     "ModelFileError",
     "Robot",
+    "RobotFileError",
     "RobotModelError",
     "UnknownConfiguration",
     "UnknownFrame",

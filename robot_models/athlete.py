@@ -234,7 +234,7 @@ def load_athlete(fixed_base: bool = False) -> Robot:
         stance_frames=STANCE_FRAMES,
         limits=limits,
         configurations=configurations,
-        wheel_radius=PARAMS.wheel_radius,
+        stance_height=PARAMS.wheel_radius,
         urdf=URDF_PATH,
     )
 

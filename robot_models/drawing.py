@@ -106,11 +106,11 @@ def _skeleton(robot: Robot, kin: Kinematics, base_spokes: bool) -> list[FloatArr
 
 
 def _ground_frames(robot: Robot, kin: Kinematics) -> list[str]:
-    """Stance frames, and the tool frame, whose wheel touches the ground (within 1 mm)."""
-    if robot.wheel_radius is None:
-        return list(robot.stance_frames)
+    """Stance frames, and the tool frame, that touch the ground (within 1 mm)."""
+    if not robot.stance_frames:
+        return []
     frames = (*robot.stance_frames, robot.tool_frame)
-    return [f for f in frames if abs(kin.position(f)[2] - robot.wheel_radius) < 1e-3]
+    return [f for f in frames if abs(kin.position(f)[2] - robot.stance_height) < 1e-3]
 
 
 def _axes(ax: Any, origin: FloatArray, rotation: FloatArray, length: float) -> None:

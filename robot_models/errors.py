@@ -86,6 +86,24 @@ class ModelFileError(RobotModelError):
         super().__init__(f"{self.path}: {reason}")
 
 
+class RobotFileError(RobotModelError):
+    """A robot file is wrong: unreadable, bad TOML, a bad key, or at odds with its model.
+
+    Attributes:
+        path: the robot file.
+        key: the key at fault (``"configurations.ready.elbow_joint"``), ``"-"`` for the whole
+            file.
+        reason: what is wrong, in words (with near names where a name is unknown).
+    """
+
+    def __init__(self, path: object, key: str, reason: str) -> None:
+        self.path = str(path)
+        self.key = key
+        self.reason = reason
+        where = self.path if key == "-" else f"{self.path}: {key}"
+        super().__init__(f"{where}: {' '.join(reason.split())}")
+
+
 class IKError(RobotModelError):
     """Inverse kinematics found no configuration for a target.
 

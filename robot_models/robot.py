@@ -15,10 +15,8 @@ actuated joints sit.
 
 from __future__ import annotations
 
-import importlib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Final
 
 import numpy as np
 import pinocchio as pin
@@ -29,18 +27,9 @@ from robot_models.errors import (
     RobotModelError,
     UnknownConfiguration,
     UnknownFrame,
-    UnknownRobot,
 )
 
 FloatArray = NDArray[np.float64]
-
-# robot name -> (module, function(fixed_base: bool) -> Robot); imported on first use
-_LOADERS: Final[dict[str, tuple[str, str]]] = {
-    "athlete": ("robot_models.athlete", "load_athlete"),
-    "panda": ("robot_models.erd", "load_panda"),
-    "ur5": ("robot_models.erd", "load_ur5"),
-    "ur10": ("robot_models.erd", "load_ur10"),
-}
 
 
 def _frozen(values: ArrayLike, what: str, n: int) -> FloatArray:
@@ -122,7 +111,7 @@ class Robot:
     owns one).
 
     Attributes:
-        name: the name :func:`load` knows it by.
+        name: the robot's name (its robot file's ``name``): the key chunk of its Zenoh keys.
         model: the Pinocchio model.
         floating_base: True when the root joint is a free flyer: ``q = [base xyz, base
             quaternion (x, y, z, w), joints]``, ``nq = 7 + n``, ``nv = 6 + n``.
@@ -131,9 +120,15 @@ class Robot:
         limits: limits of the actuated joints.
         configurations: name -> configuration q, shape (nq,), read-only. The first entry is
             the configuration to start from (:attr:`default_configuration`).
-        wheel_radius: the wheel radius of a wheeled robot [m] (the stance frames are the
-            wheel centres, this far above the ground), None otherwise.
+        stance_height: height of the stance frames above the ground when they touch it [m]
+            (a wheel's or a foot's radius: the stance frames are wheel or foot centres); 0 for
+            a fixed base.
         urdf: the URDF file the model was built from, if any (for geometry and drawing).
+        source: the robot file the robot was loaded from, if any.
+        description: free text from the robot file.
+        package_dirs: directories for the URDF's ``package://`` URIs (for geometry).
+        srdf: the SRDF file, if any.
+        disabled_collisions: link pairs the SRDF says never collide (or need not be checked).
     """
 
     name: str
@@ -143,8 +138,13 @@ class Robot:
     stance_frames: tuple[str, ...]
     limits: JointLimits = field(repr=False)
     configurations: dict[str, FloatArray] = field(repr=False)
-    wheel_radius: float | None = None
+    stance_height: float = 0.0
     urdf: Path | None = None
+    source: Path | None = None
+    description: str = ""
+    package_dirs: tuple[Path, ...] = ()
+    srdf: Path | None = None
+    disabled_collisions: tuple[tuple[str, str], ...] = ()
     _frame_ids: dict[str, int] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -303,32 +303,32 @@ def joint_limits_from_model(model: pin.Model, floating_base: bool, a_max: ArrayL
 
 
 def available() -> list[str]:
-    """Names that :func:`load` accepts, sorted."""
-    return sorted(_LOADERS)
+    """Names that :func:`load` accepts: the shipped robot files, sorted."""
+    from robot_models.robot_file import shipped
+
+    return list(shipped())
 
 
-def load(name: str, *, fixed_base: bool = False) -> Robot:
-    """Load a robot by name.
+def load(name_or_file: str | Path, *, fixed_base: bool = False) -> Robot:
+    """Load a robot by name or from a robot file.
 
     Args:
-        name: "athlete", or a robot of example-robot-data: "panda", "ur5", "ur10".
-        fixed_base: ATHLETE only: True bolts the chassis to the world at its ``manipulate``
-            pose (nq = nv = 36) instead of the free-flyer root (nq = 43, nv = 42). The arms
-            are always fixed-base and ignore it.
+        name_or_file: a built-in name (:func:`available`: ``"athlete"``, ``"panda"``, ...;
+            each is a robot file shipped in ``robot_models/robots/``) or the path of a robot
+            file (a :class:`~pathlib.Path`, or a string ending in ``.toml``; format:
+            ``docs/robots.md``).
+        fixed_base: True bolts a floating base to the world at its default configuration's
+            base pose (ATHLETE: nq = nv = 36 instead of nq = 43, nv = 42). Fixed-base robots
+            ignore it.
 
     Returns:
-        A new :class:`Robot` (each call parses the model files again).
+        A new :class:`Robot` (each call parses the files again).
 
     Raises:
         UnknownRobot: for a name not in :func:`available`; the message lists them.
-        ModelFileError: when a model file is missing or malformed.
+        RobotFileError: for anything wrong in the robot file or its URDF / SRDF, naming the
+            file and the key.
     """
-    try:
-        module, function = _LOADERS[name]
-    except KeyError:
-        raise UnknownRobot(name, _LOADERS) from None
-    loader = getattr(importlib.import_module(module), function)
-    robot = loader(fixed_base)
-    if not isinstance(robot, Robot):
-        raise RobotModelError(f"loader {module}.{function} returned {type(robot).__name__}")
-    return robot
+    from robot_models.robot_file import load_file, resolve
+
+    return load_file(resolve(name_or_file), fixed_base=fixed_base)

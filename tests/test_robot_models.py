@@ -21,7 +21,10 @@ from robot_models import (
     polygon_margin,
     solve_positions,
 )
-from robot_models.erd import PANDA_A_MAX, UR_READY, robots_dir, srdf_group_states
+from robot_models.erd import robots_dir, srdf_group_states
+
+PANDA_A_MAX = (15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0)  # Franka's published limits [rad/s^2]
+UR_READY = (0.0, -0.5 * np.pi, 0.5 * np.pi, -0.5 * np.pi, -0.5 * np.pi, 0.0)
 
 ARMS = ("panda", "ur5", "ur10")
 
@@ -38,13 +41,12 @@ def robots():
 
 
 def test_available_and_unknown_robot():
-    assert robot_models.available() == ["athlete", "panda", "ur10", "ur5"]
+    names = robot_models.available()
+    assert {"athlete", "panda", "ur10", "ur5"} <= set(names) and names == sorted(names)
     with pytest.raises(UnknownRobot) as info:
         load("athelete")
-    assert info.value.available == ["athlete", "panda", "ur10", "ur5"]
-    assert (
-        str(info.value) == "unknown robot 'athelete'; available robots: athlete, panda, ur10, ur5"
-    )
+    assert info.value.available == names
+    assert str(info.value) == f"unknown robot 'athelete'; available robots: {', '.join(names)}"
 
 
 def test_unknown_frame_and_configuration_list_the_choices(robots):
@@ -54,7 +56,7 @@ def test_unknown_frame_and_configuration_list_the_choices(robots):
     assert "tool0" in info.value.available
     assert "unknown frame 'tool1'; available frames of 'ur5': universe, " in str(info.value)
     assert str(info.value).endswith("tool0")
-    with pytest.raises(UnknownConfiguration, match="available: ready, neutral"):
+    with pytest.raises(UnknownConfiguration, match=r"available: ready$"):
         ur5.configuration("home")
     with pytest.raises(UnknownFrame):
         Kinematics(ur5).position("nope")
@@ -75,7 +77,7 @@ def test_example_robot_data_found_through_the_distribution():
 def test_arms_load_with_a_tool_frame(robots, name, n, tool):
     robot = robots[name]
     assert (robot.nq, robot.nv, robot.n_joints) == (n, n, n)
-    assert not robot.floating_base and robot.stance_frames == () and robot.wheel_radius is None
+    assert not robot.floating_base and robot.stance_frames == () and robot.stance_height == 0.0
     assert robot.tool_frame == tool
     assert robot.model.frames[robot.frame_id(tool)].name == tool
     assert robot.default_configuration == "ready"
@@ -94,7 +96,6 @@ def test_arm_limits_and_configurations(robots):
     )
     ur5 = robots["ur5"]
     assert ur5.configuration("ready").tolist() == list(UR_READY)
-    assert ur5.configuration("neutral").tolist() == [0.0] * 6
     assert ur5.limits.a_max.tolist() == [5.0] * 6
     # ready: tool0 points straight down (z axis along -z of the world)
     kin = Kinematics(ur5)
@@ -108,7 +109,7 @@ def test_athlete_slices_and_frames(robots):
     assert robot.joint_slice_q == slice(7, 43) and robot.joint_slice_v == slice(6, 42)
     assert robot.tool_frame == "limb1_tool"
     assert robot.stance_frames == tuple(f"limb{i}_tool" for i in range(2, 7))
-    assert robot.wheel_radius == 0.25
+    assert robot.stance_height == 0.25
     assert list(robot.configurations) == ["manipulate", "stand"]
 
 
@@ -265,7 +266,7 @@ def test_frame_kinematics_at_checks_its_input(robots):
 def test_queries_refer_to_the_last_update_and_return_copies(robots):
     robot = robots["ur5"]
     kin = Kinematics(robot)
-    kin.update(robot.configuration("neutral"))
+    kin.update(np.zeros(6))
     p = kin.position("tool0")
     p[0] += 10.0  # must not reach the kinematics' data
     assert kin.position("tool0")[0] == pytest.approx(p[0] - 10.0)
