@@ -28,6 +28,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "learn": ("pft.commands.learn", "make the tube of a motion for a new environment"),
     "recognize": ("pft.commands.recognize", "recognise demonstrations by tube likelihood"),
     "experiment": ("pft.commands.experiment", "run the paper's experiments and LASA"),
+    "robots": ("pft.commands.robots", "list the shipped robots, or describe a robot file"),
     "show-robot": ("pft.commands.show_robot", "draw a robot model to a PNG"),
     "recovery": ("pft.commands.recovery", "run the disturbance-recovery harness"),
     "router": ("pft.commands.router", "run a Zenoh router (a session in router mode)"),

@@ -1,4 +1,8 @@
-"""``pft demo``: the whole system on the ATHLETE box-to-platform task, with one push.
+"""``pft demo``: the whole system on the box-to-platform task, with one push.
+
+The robot is ATHLETE unless ``robot`` (``pft demo --robot NAME_OR_FILE``) names another
+shipped robot or a robot file; the processes get the same value, and the keys the demo watches
+are those of the robot's name (``pft/<name>/...``).
 
 What runs (:func:`run_demo`):
 
@@ -112,7 +116,7 @@ def run_demo(settings: DemoSettings, options: bus.BusOptions | None = None) -> d
     for stale in ("report.json", *FIGURES):
         (out / stale).unlink(missing_ok=True)
     wall0 = time.monotonic()
-    keys = bus.Keys(settings.robot)
+    keys = bus.Keys(_robot_name(settings.robot))
     external: bus.BusOptions | None = None
     if settings.external:
         if options is None:
@@ -151,7 +155,7 @@ def run_demo(settings: DemoSettings, options: bus.BusOptions | None = None) -> d
                 _start(system, settings, out / "demos", env_path)
             try:
                 progress.show(0, "waiting for learner, robot, executor")
-                missing = _wait_alive(session, settings, system, wall0)
+                missing = _wait_alive(session, settings, keys.robot, system, wall0)
                 if missing:
                     raise DemoError(
                         f"no liveliness from {', '.join(sorted(missing))} within "
@@ -174,9 +178,25 @@ def run_demo(settings: DemoSettings, options: bus.BusOptions | None = None) -> d
     return report
 
 
+def _robot_name(robot: str) -> str:
+    """The name of ``robot`` (a shipped robot's name or a robot file): its keys' chunk.
+
+    Raises:
+        robot_models.RobotModelError: the robot file is wrong, or no robot has that name.
+    """
+    import robot_models
+
+    return str(robot_models.load(robot).name)
+
+
+def _robot_arg(robot: str) -> str:
+    """``robot`` as the processes get it: a robot file as an absolute path."""
+    return str(Path(robot).resolve()) if robot.endswith(".toml") else robot
+
+
 def _start(system: LoopbackSystem, settings: DemoSettings, demos: Path, env_path: Path) -> None:
     """Start the learner, the simulated robot and the executor as clients of ``system``."""
-    robot = ("--robot", settings.robot)
+    robot = ("--robot", _robot_arg(settings.robot))
     system.start(
         "learner",
         system.client(
@@ -195,12 +215,17 @@ def _start(system: LoopbackSystem, settings: DemoSettings, demos: Path, env_path
 
 
 def _wait_alive(
-    session: zenoh.Session, settings: DemoSettings, system: Processes | None, wall0: float
+    session: zenoh.Session,
+    settings: DemoSettings,
+    name: str,
+    system: Processes | None,
+    wall0: float,
 ) -> set[str]:
+    """The roles of :data:`ROLES` with no liveliness token of robot ``name`` by the deadline."""
     deadline = wall0 + settings.startup_timeout
     missing = set(ROLES)
     while time.monotonic() < deadline:
-        missing = set(ROLES) - bus.alive_roles(session, settings.robot, timeout=0.5)
+        missing = set(ROLES) - bus.alive_roles(session, name, timeout=0.5)
         if not missing:
             return missing
         dead = [] if system is None else system.exited()

@@ -22,7 +22,8 @@ class DemoSettings:
 
     Attributes:
         out: output folder (created; the previous report and figures are replaced).
-        robot: robot name ("athlete").
+        robot: the robot: a shipped robot's name ("athlete") or a robot file (``FILE.toml``);
+            the loaded robot's ``name`` is the chunk of the keys the demo watches.
         seed: seed of the demonstrations and of the scene.
         n_demos: number of demonstrations (5 to 30).
         time_scale: the simulation runs at most this many times faster than real time.

@@ -242,7 +242,9 @@ def add_bus_arguments(parser: argparse.ArgumentParser, robot: bool = True) -> No
 
     Flags: ``--config FILE.json5``, ``--mode``, ``--connect ENDPOINT`` and ``--listen ENDPOINT``
     (repeatable), ``--multicast/--no-multicast``, ``--connect-timeout SECONDS``, and
-    ``--robot NAME`` when ``robot``.
+    ``--robot NAME_OR_FILE`` when ``robot``: a shipped robot's name or a robot file
+    (``FILE.toml``), whose ``name`` is the key chunk ``pft/<name>/...`` (each command reads it
+    with :mod:`pft.commands.robot_arg`).
     """
     group = parser.add_argument_group("Zenoh")
     group.add_argument("--config", type=Path, metavar="FILE.json5", help="Zenoh configuration file")
@@ -275,7 +277,13 @@ def add_bus_arguments(parser: argparse.ArgumentParser, robot: bool = True) -> No
         help="keep trying to reach the --connect endpoints this long at start (-1: forever)",
     )
     if robot:
-        group.add_argument("--robot", default="athlete", help="robot name in the key expressions")
+        group.add_argument(
+            "--robot",
+            default="athlete",
+            metavar="NAME_OR_FILE",
+            help="a shipped robot's name (`pft robots`) or a robot file FILE.toml; its name is "
+            "the key chunk of pft/<name>/... (default %(default)s)",
+        )
 
 
 def options_from_args(args: argparse.Namespace) -> BusOptions:

@@ -1,4 +1,7 @@
-"""``pft demo``: the whole system on the box-to-platform task (see :mod:`pft.demo`)."""
+"""``pft demo [--robot NAME_OR_FILE]``: the whole system on the box-to-platform task.
+
+See :mod:`pft.demo`.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +9,7 @@ import argparse
 from pathlib import Path
 
 from pft import bus
+from pft.commands.robot_arg import load_robot
 from pft.demo import DemoSettings, run_demo
 from pft.demo_report import summary_lines
 
@@ -40,6 +44,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the demo; exit status 0 only when the task succeeded."""
+    load_robot(args.robot)  # a wrong robot file: one line and status 2 before anything starts
     settings = DemoSettings(
         out=args.out,
         robot=args.robot,

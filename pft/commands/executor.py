@@ -1,4 +1,7 @@
-"""``pft executor``: the executor daemon on Zenoh (see :mod:`pft.services.executor`)."""
+"""``pft executor [--robot NAME_OR_FILE]``: the executor daemon on Zenoh.
+
+See :mod:`pft.services.executor`; its keys are ``pft/<name>/...`` with the robot's name.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +9,7 @@ import argparse
 import logging
 
 from pft import bus
+from pft.commands.robot_arg import load_robot
 from pft.services.executor import DaemonSettings, run_daemon
 
 
@@ -26,9 +30,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the executor daemon until SIGTERM/SIGINT; returns the exit status."""
+    """Run the executor daemon until SIGTERM/SIGINT; returns the exit status.
+
+    The robot (``--robot NAME_OR_FILE``) is loaded before the bus is joined: a wrong robot
+    file ends the command at once with one line and status 2.
+    """
     logging.basicConfig(
         level=str(args.log_level).upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s"
     )
+    robot = load_robot(args.robot)
     settings = DaemonSettings(robot=args.robot, dt=args.dt, max_state_age=args.max_state_age)
-    return run_daemon(bus.options_from_args(args), settings)
+    return run_daemon(bus.options_from_args(args), settings, robot=robot)

@@ -7,6 +7,7 @@ import logging
 from pathlib import Path
 
 from pft import bus
+from pft.commands.robot_arg import key_name
 from pft.services.learner import LearnerSettings, run_learner
 
 
@@ -30,13 +31,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the learner service until SIGTERM/SIGINT; returns the exit status."""
+    """Run the learner service until SIGTERM/SIGINT; returns the exit status.
+
+    ``--robot`` gives only the key chunk: a robot file's ``name`` (the file is validated), or
+    the value itself (any name, no model needed).
+    """
     logging.basicConfig(
         level=str(args.log_level).upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s"
     )
     settings = LearnerSettings(
         demos=args.demos,
-        robot=args.robot,
+        robot=key_name(args.robot),
         label=args.label,
         environment=args.environment,
         progress=not args.no_progress,

@@ -1,4 +1,4 @@
-"""``pft recovery``: the disturbance-recovery harness (see :mod:`pft.recovery`).
+"""``pft recovery [--robot NAME_OR_FILE]``: the disturbance-recovery harness (:mod:`pft.recovery`).
 
 Runs the box-to-platform task ``--trials`` times with random pushes, prints one table row per
 push size class and whether each of the harness's targets (:data:`pft.recovery.TARGETS`) is
@@ -15,11 +15,12 @@ import time
 from pathlib import Path
 
 from pft import recovery as harness
+from pft.commands.robot_arg import HELP, load_robot
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the harness's flags."""
-    parser.add_argument("--robot", choices=("athlete", "panda"), default="athlete")
+    parser.add_argument("--robot", default="athlete", metavar="NAME_OR_FILE", help=HELP)
     parser.add_argument("--trials", type=int, default=200, help="number of trials (default 200)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     parser.add_argument(
@@ -57,6 +58,7 @@ def run(args: argparse.Namespace) -> int:
 
     from learner.io.atomic import atomic_write
 
+    robot = load_robot(args.robot)  # a wrong robot file: one line and status 2, before any trial
     classes = tuple(c.strip() for c in str(args.classes).split(",") if c.strip())
     config = harness.RecoveryConfig(
         robot=args.robot,
@@ -68,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
     )
     bar = tqdm(
         total=config.trials,
-        desc=f"recovery {config.robot}",
+        desc=f"recovery {robot.name}",
         unit="trial",
         file=sys.stderr,
         disable=bool(args.no_progress),
@@ -86,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
     summary = harness.summarize(results)
     met = harness.check_targets(summary)
     print(
-        f"pft recovery: {config.robot}, {config.trials} trials, seed {config.seed}, "
+        f"pft recovery: {robot.name}, {config.trials} trials, seed {config.seed}, "
         f"{config.n_demos} demonstrations, {wall:.1f} s wall ({config.jobs} job(s))"
     )
     _print_table(harness.table_rows(summary))

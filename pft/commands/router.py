@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 
 from pft import bus
+from pft.commands.robot_arg import key_name
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -18,8 +19,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the router until stopped; returns the exit status."""
-    return bus.run_router(bus.options_from_args(args), robot=args.robot)
+    """Run the router until stopped; returns the exit status.
+
+    ``--robot`` names only the router's liveliness token: a robot file's ``name``, or the value.
+    """
+    return bus.run_router(bus.options_from_args(args), robot=key_name(args.robot))
 
 
 if __name__ == "__main__":

@@ -1,4 +1,8 @@
-"""``pft sim``: the simulated robot on Zenoh (see :mod:`pft.services.robot`)."""
+"""``pft sim [--robot NAME_OR_FILE]``: the simulated robot on Zenoh.
+
+See :mod:`pft.services.robot`; its keys are ``pft/<name>/...`` with the robot's name, and it
+starts at the robot file's ``default_configuration`` unless ``--configuration`` names another.
+"""
 
 from __future__ import annotations
 
@@ -8,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from pft import bus
+from pft.commands.robot_arg import load_robot
 from pft.services.robot import SimSettings, run_sim, scene_settings
 
 
@@ -20,7 +25,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=1.0,
         help="simulated seconds per wall-clock second (default 1: real time)",
     )
-    parser.add_argument("--configuration", help="named initial configuration (default: the task's)")
+    parser.add_argument(
+        "--configuration",
+        help="named initial configuration (default: the robot file's default_configuration)",
+    )
     parser.add_argument(
         "--environment",
         type=Path,
@@ -50,6 +58,7 @@ def run(args: argparse.Namespace) -> int:
     logging.basicConfig(
         level=str(args.log_level).upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s"
     )
+    robot = load_robot(args.robot)
     common: dict[str, Any] = {
         "dt": args.dt,
         "time_scale": args.time_scale,
@@ -62,4 +71,4 @@ def run(args: argparse.Namespace) -> int:
         settings = scene_settings(read_environment(args.environment), args.robot, **common)
     else:
         settings = SimSettings(robot=args.robot, **common)
-    return run_sim(bus.options_from_args(args), settings)
+    return run_sim(bus.options_from_args(args), settings, robot=robot)

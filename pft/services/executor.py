@@ -1,5 +1,7 @@
 """The executor daemon (``pft executor``): the MPC executor as a service on the bus.
 
+``<robot>`` in the keys is the robot's name (a robot file's ``name``, or the shipped robot's).
+
 Inputs (subscribers; the callbacks only store the newest bytes and their arrival time, so
 nothing blocks inside Zenoh):
 
@@ -35,6 +37,11 @@ returns, the subscriptions, liveliness token and session are closed, and the pro
 the log gets the first rejection on a key in full, then at most one summary line per key per
 second (:class:`pft.bus.RejectionLog`), so garbage at 1,000 payloads a second cannot
 flood it.
+
+**Unreachable tubes.** When the executor finds the tube out of the tool chain's reach (a
+tube mean beyond it, or the tool stuck outside and no closer; ``mode = "unreachable"``, the
+robot holds still), the status says why in ``last_error`` and the log gets one warning per
+tube naming the robot, the tube id and what is out of reach.
 
 The status carries ``extra``: ``state_age_ms`` (the state's arrival to the start of its
 step), ``daemon_ms`` (the state's arrival to its command being encoded, ready to put),
@@ -98,7 +105,9 @@ class DaemonSettings:
     """How the daemon runs.
 
     Attributes:
-        robot: robot name (model and key expressions).
+        robot: the robot, a shipped robot's name or a robot file (``FILE.toml``), loaded by
+            :func:`run_daemon` unless it is given the model; the model's ``name`` is the key
+            chunk ``pft/<name>/...``.
         dt: control period [s] (the executor's ``dt``; the braking command period).
         max_state_age: a state older than this is stale [s] (wall clock since arrival), > 0.
         idle_status_period: period of the status while there is no tube or no state [s].
@@ -259,7 +268,11 @@ class DaemonCore:
             "tubes_rejected": 0,
         }
         self.learner_alive = False
-        self.keys = bus.Keys(settings.robot)
+        self.name = str(robot.name)
+        """The robot's name: the chunk of its keys, and who the log lines are about."""
+        self.keys = bus.Keys(self.name)
+        self._unreachable_logged: set[str] = set()
+        """The tubes whose being out of reach was logged (once per tube id)."""
         self.rejections = bus.RejectionLog(log)
         """The log lines of rejected payloads, at most one per key per second."""
         self._command_times: collections.deque[float] = collections.deque(maxlen=512)
@@ -379,6 +392,8 @@ class DaemonCore:
             if np.any(v != command.v_target) or np.any(q != command.q_target):
                 command = dataclasses.replace(command, q_target=q, v_target=v)
                 self._note(command)
+        if status.mode == "unreachable":
+            self._log_unreachable(status)
         command_bytes = codec.encode_command(command)
         now = time.monotonic()
         self.last_command, self.last_status = command, status
@@ -386,6 +401,23 @@ class DaemonCore:
         extra = self._extra(start, arrival)
         extra["daemon_ms"] = 1e3 * (now - arrival)
         return command_bytes, codec.encode_status(self._with_problem(status), extra)
+
+    def _log_unreachable(self, status: Status) -> None:
+        """Log, once per tube, that the tool chain cannot reach the tube, and what is out of it.
+
+        The executor holds still and says why on its status (``last_error``); the log gets one
+        warning naming the robot, the tube and that reason.
+        """
+        tube_id = status.tube_id or self.tube_id
+        if tube_id in self._unreachable_logged:
+            return
+        self._unreachable_logged.add(tube_id)
+        log.warning(
+            "robot %s: tube %s is out of reach, holding still: %s",
+            self.name,
+            tube_id or "(no id)",
+            status.last_error or "unreachable",
+        )
 
     def brake(self, stamp: float, reason: str) -> tuple[bytes | None, bytes]:
         """A braking command (None before any command) and a ``decelerating`` status.
@@ -469,7 +501,8 @@ def run_daemon(
         stop: the stop flag (SIGTERM/SIGINT installed when None).
         factory: controller factory (default: the MPC executor); benchmarks pass a
             controller without the solve to measure the bus alone.
-        robot: the robot model (default: :func:`robot_models.load` of ``settings.robot``).
+        robot: the robot model (default: :func:`robot_models.load` of ``settings.robot``);
+            its ``name`` is the key chunk.
 
     Returns:
         Exit status 0.
@@ -484,6 +517,12 @@ def run_daemon(
     model = robot if robot is not None else robot_models.load(settings.robot)
     core = DaemonCore(model, settings, factory, exec_config)
     keys = core.keys
+    log.info(
+        "executor for %s (from %s) on %s",
+        core.name,
+        getattr(model, "source", None) or settings.robot,
+        keys.topic("state").rsplit("/", 1)[0] + "/*",
+    )
     wake = threading.Event()
     state_slot = Inbox(wake)
     tube_slot = Slot(wake)

@@ -1,5 +1,9 @@
 """The simulated robot as a process on the bus (``pft sim``).
 
+``<robot>`` in the keys below is the robot's name (a robot file's ``name``, or the shipped
+robot's), so two simulated robots of one model under two names share a bus without crosstalk.
+The robot starts at ``configuration``, by default the robot file's ``default_configuration``.
+
 Every period ``dt`` of wall time (scaled by ``time_scale``) the process:
 
 1. takes the newest command from ``pft/<robot>/command`` (the subscriber callback only stores
@@ -73,10 +77,13 @@ class SimSettings:
     """How the simulated robot runs.
 
     Attributes:
-        robot: robot model name (:func:`robot_models.load`), also the key-expression chunk.
+        robot: the robot: a shipped robot's name or a robot file (``FILE.toml``), as
+            :func:`robot_models.load` takes it; the loaded robot's ``name`` is the
+            key-expression chunk.
         dt: state period [s] (simulated time per step), > 0.
         time_scale: simulated seconds per wall-clock second, > 0 (1: real time).
-        configuration: the robot's named initial configuration.
+        configuration: the robot's named initial configuration; None: the robot file's
+            ``default_configuration``.
         command_timeout: hold position when no command arrived for this long [s] of simulated
             time, > 0.
         box: the box's grasp point (top centre), shape (3,) [m], or None for no box.
@@ -92,7 +99,7 @@ class SimSettings:
     robot: str = "athlete"
     dt: float = 0.02
     time_scale: float = 1.0
-    configuration: str = "manipulate"
+    configuration: str | None = None
     command_timeout: float = 0.2
     box: tuple[float, float, float] | None = None
     platform: tuple[float, float, float] | None = None
@@ -115,7 +122,8 @@ def scene_settings(env: Environment, robot: str = "athlete", **kw: Any) -> SimSe
     Args:
         env: the environment with points ``box`` (grasp point) and ``platform`` (top centre),
             3-D, as :func:`pft.sim.box_task.random_environment` draws them.
-        robot: robot name; its task scene gives the box height and initial configuration.
+        robot: the robot (a shipped robot's name or a robot file); its task scene gives the
+            box height and the initial configuration.
         **kw: other :class:`SimSettings` fields.
 
     Raises:
@@ -187,6 +195,10 @@ class SimulatedRobot:
     Args:
         settings: how to run.
         robot: the loaded robot model, or None to load ``settings.robot``.
+
+    Attributes:
+        name: the robot's name, the chunk of its keys (``pft/<name>/...``).
+        configuration: the name of the initial configuration.
     """
 
     def __init__(self, settings: SimSettings, robot: Any = None) -> None:
@@ -194,12 +206,15 @@ class SimulatedRobot:
 
         self.settings = settings
         self.robot = robot if robot is not None else robot_models.load(settings.robot)
+        self.name = str(self.robot.name)
         configs: Mapping[str, Any] = self.robot.configurations
-        if settings.configuration not in configs:
+        configuration = settings.configuration or str(self.robot.default_configuration)
+        if configuration not in configs:
             raise SimSettingsError(
-                "configuration", settings.configuration, f"not one of {sorted(configs)}"
+                "configuration", configuration, f"not one of {sorted(configs)} of {self.name!r}"
             )
-        self.q0 = np.array(configs[settings.configuration], dtype=float)
+        self.configuration = configuration
+        self.q0 = np.array(configs[configuration], dtype=float)
         self.plant = Plant(
             self.robot,
             self.q0,
@@ -219,7 +234,7 @@ class SimulatedRobot:
         self.holding = True
         self.last_error: str | None = None
         self.last_command_stamp = -math.inf
-        self.keys = bus.Keys(settings.robot)
+        self.keys = bus.Keys(self.name)
         self.rejections = bus.RejectionLog(log)
         """The log lines of rejected commands and pushes, at most one per key per second."""
 
@@ -291,7 +306,7 @@ class SimulatedRobot:
         metrics = asdict(self.plant.metrics)
         return {
             "schema": SIM_SCHEMA,
-            "robot": self.settings.robot,
+            "robot": self.name,
             "time": self.plant.time,
             "holding": self.holding,
             "commands_applied": self.commands_applied,
@@ -313,6 +328,7 @@ def run_sim(
     settings: SimSettings,
     stop: bus.StopFlag | None = None,
     max_steps: int | None = None,
+    robot: Any = None,
 ) -> int:
     """Run the simulated robot on the bus until stopped.
 
@@ -321,12 +337,14 @@ def run_sim(
         settings: the simulation settings.
         stop: the stop flag (SIGTERM/SIGINT installed when None).
         max_steps: stop after this many steps (None: run until stopped).
+        robot: the loaded robot model (default: :func:`robot_models.load` of
+            ``settings.robot``); its ``name`` is the key chunk.
 
     Returns:
         Exit status 0.
     """
     flag = stop if stop is not None else bus.StopFlag().install()
-    sim = SimulatedRobot(settings)
+    sim = SimulatedRobot(settings, robot)
     keys = sim.keys
     inbox = _Inbox()
     period = settings.dt / settings.time_scale
@@ -340,7 +358,14 @@ def run_sim(
         state_pub = bus.declare_stream_publisher(session, keys.state, codec.STATE_ENCODING)
         facts_pub = session.declare_publisher(keys.sim, encoding=zenoh.Encoding("application/json"))
         token = session.liveliness().declare_token(keys.alive("robot"))
-        log.info("simulated %s publishing state every %.3f s", settings.robot, settings.dt)
+        log.info(
+            "simulated %s (%s, from %s) publishing %s every %.3f s",
+            sim.name,
+            sim.configuration,
+            getattr(sim.robot, "source", None) or settings.robot,
+            keys.state,
+            settings.dt,
+        )
         try:
             next_tick = time.monotonic()
             next_facts = next_tick
