@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from pft.commands.robot_arg import HELP, RobotArgumentError, load_robot
+from pft.commands.robot_arg import RobotArgumentError, load_robot
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -27,7 +27,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="the robot, as --robot (either one)",
     )
     parser.add_argument(
-        "--robot", default=None, metavar="NAME_OR_FILE", help=HELP.replace("%(default)s", "none")
+        "--robot",
+        default=None,
+        metavar="NAME_OR_FILE",
+        help="the robot: a shipped robot's name (see `pft robots`) or a robot file FILE.toml",
     )
     parser.add_argument(
         "--config",
