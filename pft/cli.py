@@ -9,7 +9,8 @@ imports (Pinocchio, CasADi, Zenoh) cost nothing elsewhere.
 An error under one of the project's four roots (:class:`learner.errors.LearnerError`,
 :class:`executor.errors.ExecutorError`, :class:`robot_models.errors.RobotModelError`,
 :class:`pft.errors.PftError`) is printed as one line, ``pft COMMAND: error: MESSAGE``, and
-gives exit status 2; an interrupt (Ctrl-C) gives 130.
+gives exit status 2; an interrupt (Ctrl-C) gives 130, and output cut short by its reader
+(a closed pipe) 141, the shell's status for SIGPIPE.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.util
+import os
 import sys
 from collections.abc import Sequence
 from typing import Protocol, cast
@@ -109,6 +111,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:  # the reader went away (``pft robots | head``): no traceback
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
 
 
 if __name__ == "__main__":
