@@ -74,3 +74,15 @@ def test_sim_process_steps_commands_pushes_and_watchdog(system):
     log = system.output("sim")
     assert "command rejected: command payload, q_target: has 3 joints, the robot has 36" in log
     assert "applied push chassis_push" in log
+
+
+def test_sim_of_another_robot_starts_at_its_robot_files_default(system):
+    panda = robot_models.load("panda")
+    states = Samples(system.session, "pft/panda/state")
+    system.start("sim", system.client("sim", "--robot", "panda"))
+    system.wait_alive(["robot"], timeout=30.0, robot="panda")
+    states.wait(3, timeout=30.0)
+    state = codec.decode_state(states.items[-1], nq=panda.nq, nv=panda.nv)
+    np.testing.assert_allclose(state.q, panda.configuration(panda.default_configuration), atol=1e-9)
+    system.stop_cleanly("sim", within=2.0)
+    assert "simulated panda (ready, from " in system.output("sim")
