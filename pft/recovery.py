@@ -107,7 +107,8 @@ class RecoveryConfig:
     """What the harness runs.
 
     Attributes:
-        robot: "athlete" or "panda".
+        robot: the robot: a built-in name (:func:`robot_models.available`) or a robot file's
+            path (a string ending in ``.toml``).
         trials: number of trials, >= 1.
         seed: random seed of the demonstrations and of every trial.
         n_demos: demonstrations the tubes are learned from (5 to 30; the paper used 5).
@@ -145,8 +146,8 @@ class RecoveryConfig:
     plant: PlantConfig | None = None
 
     def __post_init__(self) -> None:
-        if self.robot not in ("athlete", "panda"):
-            raise RecoveryError(f"robot must be 'athlete' or 'panda', got {self.robot!r}")
+        if not isinstance(self.robot, str) or not self.robot:
+            raise RecoveryError(f"robot must be a robot name or a robot file, got {self.robot!r}")
         executor, plant = default_configs(self.robot)
         if self.executor is None:
             object.__setattr__(self, "executor", executor)
@@ -197,23 +198,35 @@ class RecoveryConfig:
 def default_configs(robot: str) -> tuple[ExecutorConfig, PlantConfig]:
     """The executor and plant configurations the harness uses for ``robot`` by default.
 
-    The gripper's capture range (:attr:`PlantConfig.grasp_tolerance`) equals the executor's
-    grasp tolerance, so a grasp the executor allows always catches the box: 5 cm for ATHLETE's
-    large box, 2 cm for the arm's 6 cm box (whose placement tolerance is 4 cm).
+    Both follow from the robot's task scene (:func:`pft.sim.box_task.scene_for`), which scales
+    with the tool's reach: the gripper's capture range (:attr:`PlantConfig.grasp_tolerance`)
+    equals the executor's grasp tolerance, a quarter of the box's half side, so a grasp the
+    executor allows always catches the box (5 cm for ATHLETE's 0.4 m box); the box is placed
+    when let go within a third of the platform's half side of its centre, at most half the
+    box's height above its top and a tenth of it below (:class:`~pft.sim.box_task.TaskScene`).
 
     The harness runs in simulated time: the plant waits for every command, so a tick that
     takes long on a busy machine changes nothing in the simulation. The executor's real-time
     deadline (:attr:`ExecutorConfig.deadline_ms`) is therefore :data:`SIMULATION_DEADLINE_MS`
     here, and the measured tick times are reported instead (their budget is the benchmark's
     business); everything else is the executor's default.
+
+    Raises:
+        robot_models.RobotModelError: the robot cannot be loaded (unknown name, bad file).
     """
-    if robot == "panda":
-        return (
-            ExecutorConfig(grasp_tolerance=0.02, deadline_ms=SIMULATION_DEADLINE_MS),
-            PlantConfig(grasp_tolerance=0.02, place_tolerance=0.04, max_drop=0.05),
-        )
-    executor = ExecutorConfig(deadline_ms=SIMULATION_DEADLINE_MS)
-    return executor, PlantConfig(grasp_tolerance=executor.grasp_tolerance)
+    from pft.sim import box_task
+
+    scene = box_task.scene_for(robot)
+    executor = ExecutorConfig(
+        grasp_tolerance=scene.grasp_tolerance, deadline_ms=SIMULATION_DEADLINE_MS
+    )
+    plant = PlantConfig(
+        grasp_tolerance=scene.grasp_tolerance,
+        place_tolerance=scene.place_tolerance,
+        place_height_tolerance=scene.place_height_tolerance,
+        max_drop=scene.max_drop,
+    )
+    return executor, plant
 
 
 @dataclass
@@ -315,12 +328,11 @@ class Context:
     """
 
     def __init__(self, config: RecoveryConfig) -> None:
-        import robot_models
         from pft.sim import box_task
 
         self.config = config
         self.scene = box_task.scene_for(config.robot)
-        self.robot = robot_models.load(config.robot)
+        self.robot = box_task.reach_for(config.robot).robot  # read-only after load: shared
         self.q0 = np.array(self.robot.configurations[self.scene.configuration], dtype=float)
         self.demos = box_task.generate(config.n_demos, config.seed, config.robot)
         self.boundary = math.sqrt(float(chi2.ppf(config.executor_config.alpha, 3)))
@@ -479,6 +491,7 @@ def run_trial(
         box=env.positions["box"],
         platform=env.positions["platform"],
         box_height=ctx.scene.box_height,
+        ground=ctx.scene.support_height,
     )
     executor = Executor(ctx.robot, tube_spec(tube), cfg.executor_config)
     dt = cfg.executor_config.dt
@@ -749,7 +762,10 @@ def report(
     config: RecoveryConfig, results: Sequence[TrialResult], wall_time: float
 ) -> dict[str, Any]:
     """The JSON report of a run: configuration, summary, targets, every trial."""
+    from pft.sim import box_task
+
     summary = summarize(results)
+    scene = box_task.scene_for(config.robot)
 
     def clean(x: Any) -> Any:
         if isinstance(x, float) and not math.isfinite(x):
@@ -777,6 +793,7 @@ def report(
                 "executor": asdict(config.executor_config),
                 "plant": asdict(config.plant_config),
             },
+            "scene": asdict(scene),
             "wall_time_s": wall_time,
             "cpu_count": os.cpu_count(),
             "summary": summary,

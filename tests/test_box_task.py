@@ -1,13 +1,14 @@
 import numpy as np
 import pytest
 
+import robot_models
 from learner.construction import build_pft, learn_pft
 from learner.io.demo_files import check_demonstration, read_demo_set
 from learner.keytimes import key_times
 from learner.motion_vars import identify_motion_variables
 from pft.errors import PftError
 from pft.sim import box_task
-from robot_models import Kinematics, load, solve_positions
+from robot_models import Kinematics, load, polygon_margin, solve_positions
 
 
 @pytest.fixture(scope="module")
@@ -19,6 +20,9 @@ def demos():
 def scenes():
     rng = np.random.default_rng(42)
     return [box_task.random_environment(rng) for _ in range(8)]
+
+
+ROBOTS = robot_models.available()
 
 
 def reach_limb1(robot, kin, target):
@@ -36,8 +40,9 @@ def check_placement(robot, scenes):
     for env in scenes:
         box, platform = env.positions["box"], env.positions["platform"]
         assert box.shape == (3,) and platform.shape == (3,)
-        assert box[2] == scene.box_height  # the grasp point is the top of a box on the ground
-        assert platform[2] == scene.platform_height
+        # the grasp point is the top of a box standing on the task surface
+        assert box[2] == pytest.approx(scene.support_height + scene.box_height)
+        assert platform[2] == pytest.approx(scene.support_height + scene.platform_height)
         apart = np.linalg.norm(platform[:2] - box[:2])
         assert scene.separation[0] <= apart <= scene.separation[1]
         # the footprints cannot overlap in any orientation: their circumscribed circles are apart
@@ -46,10 +51,13 @@ def check_placement(robot, scenes):
             out = p[:2] - reach.shoulder[:2]
             r = np.linalg.norm(out)
             assert scene.radial[0] <= r <= scene.radial[1]
-            assert abs(np.arctan2(out[1], out[0])) <= scene.azimuth  # the tool limb points along +x
+            off = np.angle(np.exp(1j * (np.arctan2(out[1], out[0]) - scene.heading)))
+            assert abs(off) <= scene.azimuth
             if reach.wheels.size:
                 wheels = reach.wheels[:, :2]
                 assert np.min(np.linalg.norm(wheels - p[:2], axis=1)) >= scene.wheel_clearance
+            if reach.hull is not None:  # outside the stance polygon, footprint and all
+                assert polygon_margin(p, reach.hull) < -np.sqrt(2.0) * scene.box_half_size
         headings.append(np.rad2deg(np.arctan2(*(platform[1::-1] - box[1::-1]))))
     return np.array(headings)
 
@@ -63,16 +71,84 @@ def test_scenes_are_placed_as_documented(scenes):
     assert np.sum(np.abs(headings - 90.0) > 40.0) >= 5
 
 
-def test_panda_scenes_put_the_platform_all_around_the_box():
+def test_athletes_derived_scene_is_its_tuned_scene():
+    """ATHLETE's scene follows from its model: the scale factors are its tuned scene over R."""
+    scene = box_task.scene_for("athlete")
+    assert scene.reach == pytest.approx(1.82) and scene.chain_length == pytest.approx(1.82)
+    assert scene.configuration == "manipulate"
+    assert scene.heading == pytest.approx(0.0, abs=1e-9)  # limb 1 points along +x
+    assert scene.ground == 0.0 and scene.support_height == 0.0  # the wheels stand on z = 0
+    tuned = {
+        "box_height": 0.30,
+        "box_half_size": 0.20,
+        "platform_height": 0.40,
+        "platform_half_size": 0.30,
+        "radial": (0.55, 1.25),
+        "separation": (0.75, 1.3),
+        "wheel_clearance": 0.70,
+        "clearance": 0.12,
+        "approach_height": 0.15,
+        "retreat": 0.12,
+        "speed": 0.07,
+        "tremor": 0.002,
+        "start_sigma": 0.01,
+        "grasp_sigma": 0.004,
+        "place_sigma": 0.02,
+        "aim_sigma": 0.02,
+        "correction_sigma": 0.01,
+        "set_down_sigma": 0.003,
+        "reach_margin": 0.10,
+        "path_spacing": 0.05,
+        "grasp_tolerance": 0.05,
+        "place_tolerance": 0.10,
+        "place_height_tolerance": 0.03,
+        "max_drop": 0.15,
+    }
+    assert {k: getattr(scene, k) for k in tuned} == tuned
+    assert scene.azimuth == pytest.approx(np.deg2rad(65.0))
+
+
+def test_the_panda_gets_the_same_task_scaled_to_its_reach():
+    scene = box_task.scene_for("panda")
+    athlete = box_task.scene_for("athlete")
+    # the panda's tool reaches 0.947 m from joint 1 (its links add up to 1.09 m)
+    assert scene.reach == pytest.approx(0.947) and scene.chain_length == pytest.approx(1.09)
+    k = scene.reach / athlete.reach
+    for name in ("box_height", "box_half_size", "platform_height", "clearance", "place_sigma"):
+        assert getattr(scene, name) == pytest.approx(k * getattr(athlete, name), rel=5e-3)
+    assert scene.radial == pytest.approx((0.286, 0.651))
+    assert scene.box_height == pytest.approx(0.156)
+    # ATHLETE's joints (0.3 rad/s) limit its operator to 0.07 m/s; the panda's do not, and
+    # its operator moves 6.3 % of the reach per second
+    assert scene.speed == pytest.approx(0.0600, abs=2e-4)
+    assert scene.support_height == 0.0 and scene.wheel_clearance == 0.0
+    assert scene.heading == pytest.approx(0.0, abs=1e-9)  # the tool rests along +x
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_every_robot_gets_a_scene_whose_nominal_path_it_reaches(robot):
+    """Each shipped robot: a scene drawn for it is reached along the operator's path.
+
+    Checked independently of the scene's own reach check: Pinocchio position IK of the tool
+    alone from the task configuration, the base (if floating) held, within the joint limits.
+    """
+    scene = box_task.scene_for(robot)
+    model = load(robot)
+    assert scene.configuration == model.default_configuration
+    assert 0.0 < scene.reach <= scene.chain_length + 1e-9
+    assert scene.support_height >= scene.ground
     rng = np.random.default_rng(42)
-    headings = check_placement(
-        "panda", [box_task.random_environment(rng, "panda") for _ in range(8)]
-    )
-    # 97, 5, -165, 109, -110, 169, 110 and -103 degrees: left and right of the box, towards
-    # and away from the robot
-    assert np.any(headings > 0.0) and np.any(headings < 0.0)
-    assert np.any(np.abs(headings) < 90.0) and np.any(np.abs(headings) > 90.0)
-    assert np.sum(np.abs(headings - 90.0) > 40.0) >= 4
+    envs = [box_task.random_environment(rng, robot) for _ in range(3)]
+    check_placement(robot, envs)
+    kin = Kinematics(model)
+    q0 = model.configurations[scene.configuration]
+    home = box_task.reach_for(robot).home
+    for env in envs:
+        for point in box_task.nominal_path(env, scene, home):
+            result = solve_positions(kin, {model.tool_frame: point}, q0, move_base=False, tol=1e-4)
+            assert result.converged, (robot, env.positions, point, result.error)
+            assert not model.limits.violations(result.q[model.joint_slice_q], tol=1e-9)
+        assert box_task.in_reach(env, robot)
 
 
 def test_scenes_are_within_reach_of_limb_1(scenes):
@@ -171,7 +247,7 @@ def test_generation_is_deterministic_and_bounded():
         box_task.generate(4, seed=0)
     with pytest.raises(box_task.BoxTaskError, match=r"must be in \[5, 30\], got 31"):
         box_task.generate(31, seed=0)
-    with pytest.raises(box_task.UnknownScene, match="available: \\['athlete', 'panda'\\]"):
+    with pytest.raises(robot_models.UnknownRobot, match="spot"):
         box_task.scene_for("spot")
     assert issubclass(box_task.BoxTaskError, PftError)
 
@@ -224,13 +300,38 @@ def test_carries_in_any_heading_make_narrow_tubes_that_stay_lifted(demos, scenes
 def test_panda_scene_is_the_task_scaled_to_the_arm():
     rng = np.random.default_rng(3)
     env = box_task.random_environment(rng, robot="panda")
-    assert env.positions["box"][2] == pytest.approx(0.06)
+    assert env.positions["box"][2] == pytest.approx(0.156)
     robot = load("panda")
     kin = Kinematics(robot)
     q0 = robot.configurations[box_task.scene_for("panda").configuration]
-    for point in (env.positions["box"], env.positions["platform"] + [0, 0, 0.06]):
+    for point in (env.positions["box"], env.positions["platform"] + [0, 0, 0.156]):
         result = solve_positions(kin, {robot.tool_frame: point}, q0, tol=1e-4)
         assert result.converged
     demos = box_task.generate(5, seed=1, robot="panda")
     assert all(len(key_times(d)) == 4 for d in demos)
     assert all(np.max(np.abs(d.effector[:, :2])) < 1.0 for d in demos)
+
+
+def test_panda_scenes_carry_to_either_side():
+    rng = np.random.default_rng(42)
+    headings = check_placement(
+        "panda", [box_task.random_environment(rng, "panda") for _ in range(8)]
+    )
+    # 103, -91, -74, -95, -126, 26, 98 and -101 degrees: as on ATHLETE (the same sector scaled),
+    # mostly across the arm, to its left and to its right
+    assert np.sum(headings < 0.0) >= 3 and np.sum(headings > 0.0) >= 3
+
+
+def test_a_scene_needs_a_tool_that_moves(tmp_path):
+    """A robot file whose tool frame hangs on no joint gets no scene, with a clear message."""
+    path = tmp_path / "stiff.toml"
+    path.write_text(
+        'name = "stiff"\n'
+        'urdf = "erd:ur_description/urdf/ur5_robot.urdf"\n'
+        'base = "fixed"\n'
+        'tool_frame = "base_link"\n'
+        'default_configuration = "zero"\n'
+        "[configurations.zero]\n"
+    )
+    with pytest.raises(box_task.UnknownScene, match="no joint moves its tool 'base_link'"):
+        box_task.scene_for(str(path))

@@ -221,6 +221,21 @@ def test_box_released_away_from_the_platform_drops_to_the_ground(arm):
     assert plant.box_position == pytest.approx([tool[0], tool[1], 0.3], abs=1e-9)
 
 
+def test_box_released_off_the_platform_drops_onto_its_support(arm):
+    """On a scene's support (the task surface 0.8 m up), a dropped box lands on the support."""
+    q0 = arm.configurations["manipulate"]
+    plant = Plant(arm, q0)
+    tool = plant.tool_position()
+    platform = tool + np.array([1.0, 0.0, -0.6])
+    plant.reset(q0, box=tool, platform=platform, box_height=0.3, ground=0.8)
+    plant.step(hold(arm, q0, closed=True), 0.02)
+    plant.step(hold(arm, q0, closed=False), 0.02)
+    assert plant.box_state == "dropped"
+    assert plant.box_position == pytest.approx([tool[0], tool[1], 1.1], abs=1e-9)
+    with pytest.raises(PlantError, match="ground must be a finite height"):
+        plant.reset(q0, box=tool, platform=platform, box_height=0.3, ground=np.nan)
+
+
 def test_gripper_closing_far_from_the_box_grasps_nothing(arm):
     q0 = arm.configurations["manipulate"]
     plant = Plant(arm, q0)

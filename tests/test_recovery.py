@@ -9,6 +9,7 @@ from pft import recovery as harness
 from pft.cli import main
 from pft.sim.disturbance import ChassisPush, JointImpulse, ToolForce
 from pft.sim.plant import Plant
+from robot_models import RobotFileError, UnknownRobot
 
 
 def result(index, size, **kw):
@@ -95,16 +96,23 @@ def test_summary_counts_by_size_class():
 def test_config_is_validated():
     with pytest.raises(harness.RecoveryError, match="trials must be >= 1, got 0"):
         harness.RecoveryConfig(trials=0)
-    with pytest.raises(harness.RecoveryError, match="robot must be 'athlete' or 'panda'"):
+    with pytest.raises(UnknownRobot, match="spot"):
         harness.RecoveryConfig(robot="spot")
+    with pytest.raises(RobotFileError, match="no such robot file"):
+        harness.RecoveryConfig(robot="nowhere/arm.toml")
     with pytest.raises(harness.RecoveryError, match="non-empty subset"):
         harness.RecoveryConfig(classes=("huge",))
     with pytest.raises(harness.RecoveryError, match=r"n_demos must be in \[5, 30\], got 3"):
         harness.RecoveryConfig(n_demos=3)
-    panda = harness.RecoveryConfig(robot="panda")
-    assert panda.plant_config.grasp_tolerance == panda.executor_config.grasp_tolerance == 0.02
+    # the tolerances follow from the scene's box and platform, which scale with the reach
     athlete = harness.RecoveryConfig()
-    assert athlete.plant_config.grasp_tolerance == athlete.executor_config.grasp_tolerance
+    assert athlete.plant_config.grasp_tolerance == athlete.executor_config.grasp_tolerance == 0.05
+    assert (athlete.plant_config.place_tolerance, athlete.plant_config.max_drop) == (0.10, 0.15)
+    assert athlete.plant_config.place_height_tolerance == 0.03
+    panda = harness.RecoveryConfig(robot="panda")  # box 0.156 m high, 0.208 m wide
+    assert panda.plant_config.grasp_tolerance == panda.executor_config.grasp_tolerance == 0.026
+    assert (panda.plant_config.place_tolerance, panda.plant_config.max_drop) == (0.052, 0.078)
+    assert panda.executor_config.deadline_ms == harness.SIMULATION_DEADLINE_MS
 
 
 def test_large_class_starts_three_sigma_outside_the_tube():

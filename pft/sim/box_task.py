@@ -3,16 +3,18 @@
 Section V.C of Dong & Williams (ICRA 2011): "pick up a large box and move it to the top of a
 platform", demonstrated five times through TRACK (a 1/8-scale passive replica of one limb) with
 the box and platform placed differently each time. This module draws such scenes within reach of
-the robot and scripts a human operator who demonstrates the task in them.
+any robot and scripts a human operator who demonstrates the task in them.
 
-Positions are in the robot's world frame [m], z up, the ground at z = 0. The scene has two points
-of interest: ``box``, the box's grasp point at its top centre (its z is the box height), and
-``platform``, the platform's top centre; the effector at release is at
-``platform + (0, 0, box_height)``.
+Positions are in the robot's world frame [m], z up. The box and the platform stand on the task
+surface at height :attr:`TaskScene.support_height` (the ground under the robot, or a support
+when the ground is out of comfortable reach). The scene has two points of interest: ``box``,
+the box's grasp point at its top centre, and ``platform``, the platform's top centre; the
+effector at release is at ``platform + (0, 0, box_height)``.
 
-- :func:`scene_for` and :func:`reach_for`: a robot's :class:`TaskScene` (sizes, placement sector,
-  operator speeds) and :class:`Reach` (inverse kinematics of the tool limb).
-- :func:`random_environment`: a scene the tool limb reaches along the operator's nominal path
+- :func:`scene_for` and :func:`reach_for`: a robot's :class:`TaskScene` (sizes, placement
+  sector, operator speeds), derived from the robot model by scaling ATHLETE's scene with the
+  tool's reach, and its :class:`Reach` (inverse kinematics of the tool chain).
+- :func:`random_environment`: a scene the tool chain reaches along the operator's nominal path
   (:func:`nominal_path`, :func:`in_reach`).
 - :func:`demonstrate`: one demonstration by the scripted teleoperator: reach above the box,
   descend, grasp, lift over the platform's edge, carry, place, release, retreat, with human
@@ -20,22 +22,28 @@ of interest: ``box``, the box's grasp point at its top centre (its z is the box 
 - :func:`generate` and :func:`write_set`: a set of demonstrations, deterministic per seed
   (``numpy.random.default_rng([seed, SEED_SALT])``); :func:`peak_speed` measures one.
 
-Placement rules, the operator's script and speeds, and the tube widths they give:
-``docs/simulation.md``.
+A robot is named as :func:`robot_models.load` takes it: a built-in name or a robot file's path
+(a string ending in ``.toml``). How the scene scales (the formulas), the placement rules, the
+operator's script and speeds, and the tube widths they give: ``docs/simulation.md``.
 """
 
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable, Sequence
+import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Final
 
 import numpy as np
 
 from learner.demonstration import EFFECTOR, Demonstration, Environment, FloatArray
 from learner.demonstrators.strokes import Recorder, carried_path, scene_points, tremor
 from pft.errors import PftError
+
+if TYPE_CHECKING:
+    from robot_models import Robot
 
 LABEL = "box_to_platform"
 """The motion label of the demonstrations (the folder name of the set)."""
@@ -49,14 +57,63 @@ MAX_DEMOS = 30
 IK_TOLERANCE = 2e-3
 """Largest tool-to-point distance at which an inverse-kinematics point counts as reached [m]."""
 
+IK_MARGIN = 0.15
+"""Least distance of every joint from its limits in the reach measure and check [rad]."""
+
+AZIMUTH = float(np.deg2rad(65.0))
+"""Largest angle between the tool chain's outward direction and a footprint [rad]."""
+
+SAMPLE_PERIOD = 0.1
+"""Nominal sample period of the recorded demonstrations [s] (10 Hz, as TRACK was read)."""
+
 SEED_SALT = 3
 """Second entry of the seed sequence of :func:`generate` (distinct from the 2D simulator's)."""
+
+SCALE: Final[dict[str, float]] = {
+    "box_height": 0.1649,
+    "box_half_size": 0.1100,
+    "platform_height": 0.2199,
+    "platform_half_size": 0.1649,
+    "radial_min": 0.3024,
+    "radial_max": 0.6873,
+    "separation_min": 0.4124,
+    "separation_max": 0.7148,
+    "foot_margin": 0.01415,
+    "clearance": 0.06598,
+    "approach_height": 0.08247,
+    "retreat": 0.06598,
+    "tremor": 0.001100,
+    "start_sigma": 0.005498,
+    "grasp_sigma": 0.002199,
+    "place_sigma": 0.01100,
+    "aim_sigma": 0.01100,
+    "correction_sigma": 0.005498,
+    "set_down_sigma": 0.001649,
+    "reach_margin": 0.05498,
+    "path_spacing": 0.02749,
+}
+"""Every length of a :class:`TaskScene` as a fraction of the tool's reach R (:func:`scene_for`).
+
+They are ATHLETE's hand-tuned scene (box 0.30 m, platform 0.40 m, ...) over its reach,
+R = 1.8187 m, so ATHLETE's derived scene is that scene; ``docs/simulation.md`` lists them."""
+
+SPEED_PER_REACH = 0.06339
+"""The operator's mean stroke speed is at most this many reaches per second [1/s]."""
+
+SPEED_PER_JOINT = 0.1283
+"""... and at most this fraction of ``omega R`` (``omega``: the tool chain's slowest joint
+velocity limit [rad/s]) [-]."""
+
+MAX_DEPTH = 0.9
+"""The task surface is at most this many reaches below the tool chain's first joint; a deeper
+ground gets a support of the height that makes up the difference [-]."""
 
 _TREMOR_RHO = 0.85  # AR(1) coefficient per sample of the tremor
 _JITTER = 0.1  # relative jitter of the sample period
 _TIME_WARP = (
     0.2  # amplitude of a stroke's random time warp (learner.demonstrators.strokes.time_warp)
 )
+_FOOTPRINT_DRAWS = 1000  # most footprint centres drawn for one footprint
 
 
 class BoxTaskError(PftError):
@@ -64,17 +121,17 @@ class BoxTaskError(PftError):
 
 
 class UnknownScene(BoxTaskError):
-    """No task scene is defined for this robot.
+    """No task scene can be derived for this robot (its tool chain cannot carry the task).
 
     Attributes:
-        robot: the name asked for.
-        available: robots with a scene.
+        robot: the robot asked for.
+        reason: what is wrong.
     """
 
-    def __init__(self, robot: str, available: Sequence[str]) -> None:
+    def __init__(self, robot: str, reason: str) -> None:
         self.robot = robot
-        self.available = list(available)
-        super().__init__(f"no box-to-platform scene for robot {robot!r}; available: {available}")
+        self.reason = reason
+        super().__init__(f"no box-to-platform scene for robot {robot!r}: {reason}")
 
 
 class NoReachableScene(BoxTaskError):
@@ -89,8 +146,8 @@ class NoReachableScene(BoxTaskError):
         self.robot = robot
         self.attempts = attempts
         super().__init__(
-            f"no box-to-platform scene within reach of {robot!r} in {attempts} draws; "
-            "widen TaskScene.radial/azimuth or lower ik_margin"
+            f"no box-to-platform scene within reach of {robot!r} in {attempts} draws "
+            "(docs/simulation.md: how the scene scales with the reach)"
         )
 
 
@@ -98,20 +155,32 @@ class NoReachableScene(BoxTaskError):
 class TaskScene:
     """The geometry and the operator's style of the box-to-platform task for one robot.
 
+    Made by :func:`scene_for` from the robot model; lengths scale with :attr:`reach`.
+
     Attributes:
-        robot: robot name for :func:`robot_models.load`.
-        configuration: the robot's named configuration the task starts from.
+        robot: the robot as :func:`robot_models.load` takes it (a name or a robot file's path).
+        configuration: the robot's named configuration the task starts from (its default).
+        reach: the tool's reach R: its farthest distance from the tool chain's first joint
+            within the joint limits (less :data:`IK_MARGIN`) [m].
+        chain_length: the tool chain's length: the sum of the joint-to-joint distances along
+            it, and on to the tool, in the task configuration [m] (>= :attr:`reach`).
+        heading: the tool chain's outward direction: the horizontal angle from its first joint
+            to the tool at rest (or from the base to that joint) [rad].
+        ground: height of the ground under the robot [m] (0 for a fixed base; a floating
+            base's stance frames' mean height less its stance height).
+        support_height: height of the surface the box and the platform stand on [m] (the
+            ground, or the top of a support when the ground is out of comfortable reach).
         box_height: height of the box [m]; its grasp point is its top centre.
         box_half_size: half the side of the box's square footprint [m].
-        platform_height: height of the platform's top [m].
+        platform_height: height of the platform above the task surface [m].
         platform_half_size: half the side of the platform's square top [m].
-        radial: range of the horizontal distance of box and platform from the tool limb's first
-            joint axis [m].
-        azimuth: largest angle between the limb's outward direction and the direction to the box
-            or platform, seen from the limb's first joint axis [rad].
+        radial: range of the horizontal distance of box and platform from the tool chain's
+            first joint axis [m].
+        azimuth: largest angle between :attr:`heading` and the direction to the box or
+            platform, seen from the tool chain's first joint axis [rad].
         separation: range of the horizontal distance between box and platform centres [m]
             (the least keeps their footprints apart, the most keeps a trial short).
-        wheel_clearance: least horizontal distance of a footprint centre from a stance wheel [m].
+        wheel_clearance: least horizontal distance of a footprint centre from a stance frame [m].
         clearance: height of the carrying stroke above the higher of the box top and the place
             point [m].
         approach_height: height above the grasp point at which the descent to the box starts [m].
@@ -122,13 +191,24 @@ class TaskScene:
         start_sigma: standard deviation of the start about the tool's rest position [m].
         grasp_sigma: standard deviation of the aiming error at the grasp, per axis [m].
         place_sigma: standard deviation of the placement error, per horizontal axis [m].
+        aim_sigma: standard deviation of the point above the box the first stroke ends at, per
+            horizontal axis [m].
+        correction_sigma: standard deviation of the aiming correction while hovering over the
+            box, per horizontal axis [m].
+        set_down_sigma: standard deviation of how far above the platform the box is let go [m].
         ik_margin: least distance of every joint from its limits in the reach check [rad].
         reach_margin: the reach check also reaches every point moved this far further out,
-            away from the tool limb's first joint [m] (room to recover from a push outwards).
+            away from the tool chain's first joint [m] (room to recover from a push outwards).
+        path_spacing: largest distance between checked points along the path [m].
     """
 
     robot: str
     configuration: str
+    reach: float
+    chain_length: float
+    heading: float
+    ground: float
+    support_height: float
     box_height: float
     box_half_size: float
     platform_height: float
@@ -146,75 +226,132 @@ class TaskScene:
     start_sigma: float
     grasp_sigma: float
     place_sigma: float
+    aim_sigma: float
+    correction_sigma: float
+    set_down_sigma: float
     ik_margin: float
     reach_margin: float
+    path_spacing: float
 
     @property
     def place_offset(self) -> FloatArray:
         """Effector at release relative to the platform's top centre, shape (3,) [m]."""
         return np.array([0.0, 0.0, self.box_height])
 
+    @property
+    def box_z(self) -> float:
+        """Height of the box's grasp point (its top) as it stands on the task surface [m]."""
+        return _round(self.support_height + self.box_height)
 
-SCENES: dict[str, TaskScene] = {
-    "athlete": TaskScene(
-        robot="athlete",
-        configuration="manipulate",
-        box_height=0.30,
-        box_half_size=0.20,
-        platform_height=0.40,
-        platform_half_size=0.30,
-        radial=(0.55, 1.25),
-        azimuth=np.deg2rad(65.0),
-        separation=(0.75, 1.3),
-        wheel_clearance=0.70,
-        clearance=0.12,
-        approach_height=0.15,
-        retreat=0.12,
-        speed=0.07,
-        sample_period=0.1,
-        tremor=0.002,
-        start_sigma=0.01,
-        grasp_sigma=0.004,
-        place_sigma=0.02,
-        ik_margin=0.15,
-        reach_margin=0.10,
-    ),
-    "panda": TaskScene(
-        robot="panda",
-        configuration="ready",
-        box_height=0.06,
-        box_half_size=0.03,
-        platform_height=0.12,
-        platform_half_size=0.06,
-        radial=(0.35, 0.65),
-        azimuth=np.deg2rad(70.0),
-        separation=(0.20, 0.45),
-        wheel_clearance=0.0,
-        clearance=0.06,
-        approach_height=0.06,
-        retreat=0.05,
-        speed=0.06,
-        sample_period=0.1,
-        tremor=0.001,
-        start_sigma=0.005,
-        grasp_sigma=0.002,
-        place_sigma=0.008,
-        ik_margin=0.15,
-        reach_margin=0.04,
-    ),
-}
-"""The task scene of every supported robot."""
+    @property
+    def platform_z(self) -> float:
+        """Height of the platform's top [m]."""
+        return _round(self.support_height + self.platform_height)
+
+    @property
+    def grasp_tolerance(self) -> float:
+        """Capture range of the gripper: a quarter of the box's half side [m]."""
+        return _round(0.25 * self.box_half_size)
+
+    @property
+    def place_tolerance(self) -> float:
+        """Placement tolerance: a third of the platform's half side [m].
+
+        The largest horizontal miss of the platform's centre that still places the box.
+        """
+        return _round(self.platform_half_size / 3.0)
+
+    @property
+    def place_height_tolerance(self) -> float:
+        """How far below the platform top the box's bottom may be let go: 0.1 box height [m]."""
+        return _round(0.1 * self.box_height)
+
+    @property
+    def max_drop(self) -> float:
+        """How far above the platform top the box's bottom may be let go: 0.5 box height [m]."""
+        return _round(0.5 * self.box_height)
 
 
-def scene_for(robot: str) -> TaskScene:
-    """The task scene of ``robot`` ("athlete" or "panda").
+def _round(x: float) -> float:
+    """``x`` to three significant digits (0 stays 0)."""
+    return float(f"{float(x):.3g}")
+
+
+def _key(robot: str | Path) -> str:
+    """The cache key of a robot argument: a name, or a robot file's absolute path."""
+    from robot_models.robot_file import is_file_argument
+
+    if is_file_argument(robot):
+        return str(Path(robot).resolve())
+    return str(robot)
+
+
+def scene_for(robot: str | Path) -> TaskScene:
+    """The task scene of ``robot`` (a built-in name or a robot file's path), cached.
+
+    Every length is :data:`SCALE` times the tool's reach R (:meth:`Reach.stretch`), rounded to
+    three significant digits; the operator's speed is the lesser of :data:`SPEED_PER_REACH`
+    ``R`` and :data:`SPEED_PER_JOINT` ``omega R``; the box and platform stand on the ground
+    unless it is more than :data:`MAX_DEPTH` ``R`` below the tool chain's first joint. The
+    formulas and why: ``docs/simulation.md``.
 
     Raises:
-        UnknownScene: no scene for that robot.
+        robot_models.RobotModelError: the robot cannot be loaded (unknown name, bad file).
+        UnknownScene: its tool chain cannot carry the task (no joints, no reach).
     """
-    if robot not in SCENES:
-        raise UnknownScene(robot, sorted(SCENES))
-    return SCENES[robot]
+    return _scene(_key(robot))
+
+
+@functools.lru_cache(maxsize=32)
+def _scene(key: str) -> TaskScene:
+    reach = _reach(key)
+    robot = reach.robot
+    r = reach.stretch()
+    if not r > 0.0:
+        raise UnknownScene(key, f"its tool {robot.tool_frame!r} does not move (reach {r:.3g} m)")
+    s = {name: _round(f * r) for name, f in SCALE.items()}
+    chain = reach.chain_points()
+    length = float(np.sum(np.linalg.norm(np.diff(chain, axis=0), axis=1)))
+    omega = float(np.min(np.asarray(robot.limits.v_max)[reach.columns]))
+    ground = 0.0
+    if robot.floating_base and reach.wheels.size:
+        ground = float(np.mean(reach.wheels[:, 2])) - float(robot.stance_height)
+    depth = float(reach.shoulder[2]) - ground
+    support = ground + max(0.0, depth - MAX_DEPTH * r)
+    stance = float(robot.stance_height) if robot.floating_base else 0.0
+    footprint = math.sqrt(2.0) * s["platform_half_size"]  # circumscribed radius, larger one
+    return TaskScene(
+        robot=key,
+        configuration=robot.default_configuration,
+        reach=_round(r),
+        chain_length=_round(length),
+        heading=reach.heading,
+        ground=_round(ground),
+        support_height=_round(support),
+        box_height=s["box_height"],
+        box_half_size=s["box_half_size"],
+        platform_height=s["platform_height"],
+        platform_half_size=s["platform_half_size"],
+        radial=(s["radial_min"], s["radial_max"]),
+        azimuth=AZIMUTH,
+        separation=(s["separation_min"], s["separation_max"]),
+        wheel_clearance=_round(footprint + stance + s["foot_margin"]) if reach.wheels.size else 0.0,
+        clearance=s["clearance"],
+        approach_height=s["approach_height"],
+        retreat=s["retreat"],
+        speed=_round(min(SPEED_PER_REACH * r, SPEED_PER_JOINT * omega * r)),
+        sample_period=SAMPLE_PERIOD,
+        tremor=s["tremor"],
+        start_sigma=s["start_sigma"],
+        grasp_sigma=s["grasp_sigma"],
+        place_sigma=s["place_sigma"],
+        aim_sigma=s["aim_sigma"],
+        correction_sigma=s["correction_sigma"],
+        set_down_sigma=s["set_down_sigma"],
+        ik_margin=IK_MARGIN,
+        reach_margin=s["reach_margin"],
+        path_spacing=s["path_spacing"],
+    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -222,57 +359,106 @@ def scene_for(robot: str) -> TaskScene:
 
 
 class Reach:
-    """Position inverse kinematics of a robot's tool limb, the rest of the robot held still.
+    """Position inverse kinematics of a robot's tool chain, the rest of the robot held still.
 
     Damped least squares on the joints between the base and the tool frame, with the joints kept
-    ``margin`` inside their limits; the other joints and a floating base stay at the robot's
-    named configuration.
+    ``ik_margin`` inside their limits; the other joints and a floating base stay at the task
+    configuration.
 
     Args:
-        scene: the task scene (robot and configuration).
+        robot: the robot model.
+        configuration: the task configuration's name.
+        ik_margin: least distance of every joint from its limits [rad].
 
     Attributes:
         robot: the robot model.
         q_home: the task configuration, shape (nq,).
-        columns: joint indices of the tool limb (0..n_joints-1).
+        columns: joint indices of the tool chain (0..n_joints-1).
         home: the tool's rest position in the task configuration, shape (3,) [m].
-        shoulder: the tool limb's first joint axis origin, shape (3,) [m].
-        base: the chassis origin (the world origin for a fixed-base arm), shape (3,) [m].
-        wheels: the stance wheels' centres, shape (n_stance, 3) [m].
+        shoulder: the tool chain's first joint axis origin, shape (3,) [m].
+        base: the base origin (the world origin for a fixed base), shape (3,) [m].
+        wheels: the stance frames' positions, shape (n_stance, 3) [m].
+        heading: the chain's outward direction (see :attr:`TaskScene.heading`) [rad].
+        hull: the stance frames' horizontal convex hull, shape (m, 2) [m], or None (fewer
+            than three stance frames, or collinear ones).
     """
 
-    def __init__(self, scene: TaskScene) -> None:
-        from robot_models import Kinematics, load
+    def __init__(self, robot: Robot, configuration: str, ik_margin: float = IK_MARGIN) -> None:
+        from robot_models import Kinematics, RobotModelError, convex_hull
 
-        self.scene = scene
-        self.robot = load(scene.robot)
-        self.kin = Kinematics(self.robot)
-        self.q_home = np.array(self.robot.configurations[scene.configuration], dtype=float)
-        self.columns = self.robot.chain_joints(self.robot.tool_frame)
-        sq, sv = self.robot.joint_slice_q, self.robot.joint_slice_v
+        self.robot = robot
+        self.kin = Kinematics(robot)
+        self.q_home = robot.configuration(configuration)
+        self.columns = robot.chain_joints(robot.tool_frame)
+        if not self.columns:
+            raise UnknownScene(robot.name, f"no joint moves its tool {robot.tool_frame!r}")
+        sq, sv = robot.joint_slice_q, robot.joint_slice_v
         self._q_index = np.arange(sq.start, sq.stop)[self.columns]
         self._v_index = np.arange(sv.start, sv.stop)[self.columns]
-        lim = self.robot.limits
-        self.lower = np.asarray(lim.q_min, dtype=float)[self.columns] + scene.ik_margin
-        self.upper = np.asarray(lim.q_max, dtype=float)[self.columns] - scene.ik_margin
+        lim = robot.limits
+        lower = np.asarray(lim.q_min, dtype=float)[self.columns] + ik_margin
+        upper = np.asarray(lim.q_max, dtype=float)[self.columns] - ik_margin
+        # a joint whose range is narrower than twice the margin is kept at its middle
+        middle = 0.5 * (lower + upper)
+        self.lower = np.minimum(lower, middle)
+        self.upper = np.maximum(upper, middle)
         self.kin.update(self.q_home)
-        self.home = np.array(self.kin.position(self.robot.tool_frame), dtype=float)
-        shoulder_joint = self.robot.limits.names[self.columns[0]]
-        self.shoulder = np.array(self.kin.position(shoulder_joint))
-        self.base = np.array(self.q_home[:3] if self.robot.floating_base else np.zeros(3))
+        self.home = np.array(self.kin.position(robot.tool_frame), dtype=float)
+        shoulder_joint = robot.limits.names[self.columns[0]]
+        self.shoulder = np.array(self.kin.position(shoulder_joint), dtype=float)
+        self.base = np.array(self.q_home[:3] if robot.floating_base else np.zeros(3))
         self.wheels = np.array(
-            [self.kin.position(f) for f in self.robot.stance_frames], dtype=float
+            [self.kin.position(f) for f in robot.stance_frames], dtype=float
         ).reshape(-1, 3)
+        self.hull: FloatArray | None = None
+        if self.wheels.shape[0] >= 3:
+            try:
+                self.hull = convex_hull(self.wheels)
+            except RobotModelError:
+                self.hull = None
+        self.heading = self._heading()
+
+    def _heading(self) -> float:
+        out = self.home[:2] - self.shoulder[:2]
+        if np.linalg.norm(out) < 1e-3:
+            out = self.shoulder[:2] - self.base[:2]
+        if np.linalg.norm(out) < 1e-3:
+            return 0.0
+        return float(np.arctan2(out[1], out[0]))
+
+    def chain_points(self) -> FloatArray:
+        """The tool chain's joint origins and the tool at home, shape (k + 1, 3) [m]."""
+        self.kin.update(self.q_home)
+        names = [self.robot.limits.names[c] for c in self.columns]
+        pts = [self.kin.position(n) for n in names] + [self.kin.position(self.robot.tool_frame)]
+        return np.array(pts, dtype=float)
 
     def tool(self, q: FloatArray) -> FloatArray:
         """Tool position at configuration ``q``, shape (3,) [m]."""
         self.kin.update(q)
         return np.array(self.kin.position(self.robot.tool_frame), dtype=float)
 
+    def stretch(self) -> float:
+        """The tool's reach R: its farthest distance from the chain's first joint [m].
+
+        The tool is driven by :meth:`solve` from home towards points far out along
+        :attr:`heading`: level with the first joint, 45 degrees and 75 degrees below it; R is
+        the largest distance reached, at most the chain's length.
+        """
+        length = float(np.sum(np.linalg.norm(np.diff(self.chain_points(), axis=0), axis=1)))
+        best = 0.0
+        c, s = math.cos(self.heading), math.sin(self.heading)
+        for down in (0.0, 45.0, 75.0):
+            a = math.radians(down)
+            u = np.array([c * math.cos(a), s * math.cos(a), -math.sin(a)])
+            q, _ = self.solve(self.shoulder + 3.0 * max(length, 1e-3) * u, iterations=400)
+            best = max(best, float(np.linalg.norm(self.tool(q) - self.shoulder)))
+        return min(best, length)
+
     def solve(
         self, target: FloatArray, q_start: FloatArray | None = None, iterations: int = 200
     ) -> tuple[FloatArray, float]:
-        """Move the tool limb so that the tool reaches ``target``.
+        """Move the tool chain so that the tool reaches ``target``.
 
         Args:
             target: tool position [m], shape (3,).
@@ -301,19 +487,17 @@ class Reach:
         err = float(np.linalg.norm(target - np.asarray(self.kin.position(self.robot.tool_frame))))
         return q, err
 
-    def reaches_path(self, points: FloatArray, spacing: float = 0.05) -> bool:
+    def reaches_path(self, points: FloatArray, margin: float = 0.0, spacing: float = 0.05) -> bool:
         """True when the tool follows the polyline ``points`` by continuation from home.
-
-        Every checked point is also reached when moved :attr:`TaskScene.reach_margin` further
-        out (away from the tool limb's first joint).
 
         Args:
             points: the polyline's vertices [m], shape (k, 3).
+            margin: every checked point is also reached when moved this far further out, away
+                from the tool chain's first joint [m].
             spacing: largest distance between checked points along it [m].
         """
         q = self.q_home.copy()
         here = self.home
-        margin = self.scene.reach_margin
         for p in np.asarray(points, dtype=float):
             n = max(1, int(np.ceil(np.linalg.norm(p - here) / spacing)))
             for s in np.linspace(1.0 / n, 1.0, n):
@@ -330,17 +514,29 @@ class Reach:
         return True
 
 
-@functools.lru_cache(maxsize=4)
-def reach_for(robot: str) -> Reach:
-    """The (cached) inverse kinematics of ``robot``'s tool limb in its task configuration."""
-    return Reach(scene_for(robot))
+def reach_for(robot: str | Path) -> Reach:
+    """The (cached) inverse kinematics of ``robot``'s tool chain in its task configuration."""
+    return _reach(_key(robot))
+
+
+@functools.lru_cache(maxsize=32)
+def _reach(key: str) -> Reach:
+    from robot_models import load
+
+    model = load(key)
+    return Reach(model, model.default_configuration)
+
+
+def _scene_reaches(scene: TaskScene, reach: Reach, env: Environment) -> bool:
+    path = nominal_path(env, scene, reach.home)[1:]
+    return reach.reaches_path(path, scene.reach_margin, scene.path_spacing)
 
 
 def nominal_path(env: Environment, scene: TaskScene, home: FloatArray) -> FloatArray:
-    """The operator's path through a scene without the human variation, shape (8, 3) [m].
+    """The operator's path through a scene without the human variation, shape (7, 3) [m].
 
     Home, above the box, the grasp point, the carrying height above the box, the carrying
-    height above the place point, the place point, the retreat point (and home first).
+    height above the place point, the place point, the retreat point.
     """
     box, place = _box_and_place(env, scene)
     carry = max(box[2], place[2]) + scene.clearance
@@ -357,25 +553,24 @@ def nominal_path(env: Environment, scene: TaskScene, home: FloatArray) -> FloatA
     )
 
 
-def in_reach(env: Environment, robot: str = "athlete") -> bool:
-    """True when the tool limb reaches the operator's nominal path through ``env``.
+def in_reach(env: Environment, robot: str | Path = "athlete") -> bool:
+    """True when the tool chain reaches the operator's nominal path through ``env``.
 
     Args:
         env: a scene with ``box`` and ``platform``, shape (3,) each.
-        robot: the robot ("athlete" or "panda").
+        robot: the robot (a name or a robot file's path).
     """
-    reach = reach_for(robot)
-    return reach.reaches_path(nominal_path(env, reach.scene, reach.home)[1:])
+    return _scene_reaches(scene_for(robot), reach_for(robot), env)
 
 
 def random_environment(
-    rng: np.random.Generator, robot: str = "athlete", max_attempts: int = 200
+    rng: np.random.Generator, robot: str | Path = "athlete", max_attempts: int = 200
 ) -> Environment:
-    """Draw a box-to-platform scene within reach of ``robot`` (rules in the module docstring).
+    """Draw a box-to-platform scene within reach of ``robot`` (rules in ``docs/simulation.md``).
 
     Args:
         rng: the random generator (advanced).
-        robot: the robot ("athlete" or "panda").
+        robot: the robot (a name or a robot file's path).
         max_attempts: most scenes drawn before giving up.
 
     Returns:
@@ -395,34 +590,46 @@ def random_environment(
             continue
         env = Environment(
             positions={
-                "box": np.array([box_xy[0], box_xy[1], scene.box_height]),
-                "platform": np.array([platform_xy[0], platform_xy[1], scene.platform_height]),
+                "box": np.array([box_xy[0], box_xy[1], scene.box_z]),
+                "platform": np.array([platform_xy[0], platform_xy[1], scene.platform_z]),
             }
         )
-        if reach.reaches_path(nominal_path(env, scene, reach.home)[1:]):
+        if _scene_reaches(scene, reach, env):
             return env
-    raise NoReachableScene(robot, max_attempts)
+    raise NoReachableScene(scene.robot, max_attempts)
+
+
+def footprint_allowed(p: FloatArray, scene: TaskScene, reach: Reach) -> bool:
+    """True when a footprint centre ``p`` (shape (2,) [m]) is clear of the robot's stance.
+
+    It is at least :attr:`TaskScene.wheel_clearance` from every stance frame and, on a robot
+    standing on three or more, outside their horizontal hull by the larger footprint's
+    circumscribed radius (the chassis stands over the hull).
+    """
+    if not reach.wheels.size:
+        return True
+    if np.min(np.linalg.norm(reach.wheels[:, :2] - p, axis=1)) < scene.wheel_clearance:
+        return False
+    if reach.hull is not None:
+        from robot_models import polygon_margin
+
+        footprint = math.sqrt(2.0) * max(scene.box_half_size, scene.platform_half_size)
+        if polygon_margin(p, reach.hull) > -footprint:
+            return False
+    return True
 
 
 def _draw_footprint(rng: np.random.Generator, scene: TaskScene, reach: Reach) -> FloatArray:
-    """A footprint centre in the sector, clear of the stance wheels and the chassis."""
+    """A footprint centre in the sector, clear of the stance frames and the chassis."""
     c = reach.shoulder[:2]
-    out = c - reach.base[:2]
-    heading = float(np.arctan2(out[1], out[0])) if np.linalg.norm(out) > 1e-6 else 0.0
-    chassis = float(np.linalg.norm(out))
-    while True:
-        lo, hi = scene.radial
+    lo, hi = scene.radial
+    for _ in range(_FOOTPRINT_DRAWS):
         r = float(np.sqrt(rng.uniform(lo**2, hi**2)))  # uniform over the sector's area
-        phi = heading + float(rng.uniform(-scene.azimuth, scene.azimuth))
+        phi = scene.heading + float(rng.uniform(-scene.azimuth, scene.azimuth))
         p = c + r * np.array([np.cos(phi), np.sin(phi)])
-        if chassis > 0.0 and np.linalg.norm(p - reach.base[:2]) < chassis:
-            continue
-        if (
-            reach.wheels.size
-            and np.min(np.linalg.norm(reach.wheels[:, :2] - p, axis=1)) < scene.wheel_clearance
-        ):
-            continue
-        return p
+        if footprint_allowed(p, scene, reach):
+            return p
+    raise NoReachableScene(scene.robot, _FOOTPRINT_DRAWS)
 
 
 def _box_and_place(env: Environment, scene: TaskScene) -> tuple[FloatArray, FloatArray]:
@@ -463,7 +670,7 @@ def _lifted_path(
 def demonstrate(
     env: Environment,
     rng: np.random.Generator,
-    robot: str = "athlete",
+    robot: str | Path = "athlete",
     name: str = LABEL,
 ) -> Demonstration:
     """Script one demonstration of the box-to-platform task in ``env``.
@@ -471,7 +678,7 @@ def demonstrate(
     Args:
         env: the scene (positions ``box`` and ``platform``, shape (3,) each [m]).
         rng: the random generator (advanced).
-        robot: whose scene and rest position ("athlete" or "panda").
+        robot: whose scene and rest position (a name or a robot file's path).
         name: the demonstration's name.
 
     Returns:
@@ -492,12 +699,12 @@ def demonstrate(
         rec.stroke(path, float(rng.uniform(0.3, 0.6) + length / speed), contact)
 
     # 1-2: from rest, a curved lifted stroke to above the box
-    above_box = box0 + _up(scene.approach_height) + np.r_[rng.normal(0, 0.02, 2), 0.0]
+    above_box = box0 + _up(scene.approach_height) + np.r_[rng.normal(0.0, scene.aim_sigma, 2), 0.0]
     stroke(above_box, rng.normal(0.0, 0.12), rng.uniform(0.3, 0.8) * scene.clearance, 0, 1.0)
     # 3: slow descent, hesitation with a small aiming correction, final approach
     grasp = box0 + rng.normal(0.0, scene.grasp_sigma, size=3)
     hover = grasp + _up(rng.uniform(0.2, 0.35) * scene.approach_height)
-    stroke(hover + np.r_[rng.normal(0, 0.01, 2), 0.0], 0.0, 0.0, 0, 0.6)
+    stroke(hover + np.r_[rng.normal(0.0, scene.correction_sigma, 2), 0.0], 0.0, 0.0, 0, 0.6)
     rec.dwell_for(float(rng.uniform(0.5, 1.5)), contact=0)
     stroke(hover, 0.0, 0.0, 0, 0.3)
     stroke(grasp, 0.0, 0.0, 0, 0.4)
@@ -510,7 +717,7 @@ def demonstrate(
     stroke(np.array([grasp[0], grasp[1], carry]), 0.0, 0.0, 1, 0.8)
     # 6: carry, descend onto the platform (imprecise placement)
     release = place + np.r_[rng.normal(0.0, scene.place_sigma, size=2), 0.0]
-    release[2] += abs(rng.normal(0.0, 0.003))  # the box is set down, not pressed in
+    release[2] += abs(rng.normal(0.0, scene.set_down_sigma))  # the box is set down, not pressed in
     release += grasp - box0  # the grip offset carries over
     stroke(
         np.array([release[0], release[1], carry]),
@@ -541,13 +748,13 @@ def demonstrate(
     )
 
 
-def generate(n: int, seed: int, robot: str = "athlete") -> list[Demonstration]:
+def generate(n: int, seed: int, robot: str | Path = "athlete") -> list[Demonstration]:
     """Script ``n`` demonstrations of the task, each in a fresh random scene within reach.
 
     Args:
         n: number of demonstrations, :data:`MIN_DEMOS` to :data:`MAX_DEMOS`.
         seed: random seed; the same (n, seed, robot) gives the same demonstrations.
-        robot: the robot ("athlete" or "panda").
+        robot: the robot (a name or a robot file's path).
 
     Returns:
         Demonstrations named ``box_to_platform_000``, ``box_to_platform_001``, ...
@@ -568,7 +775,7 @@ def generate(n: int, seed: int, robot: str = "athlete") -> list[Demonstration]:
     return demos
 
 
-def write_set(root: Path | str, n: int, seed: int, robot: str = "athlete") -> list[Path]:
+def write_set(root: Path | str, n: int, seed: int, robot: str | Path = "athlete") -> list[Path]:
     """Generate ``n`` demonstrations and write them as ``root/box_to_platform/*.csv``.
 
     Args:

@@ -14,7 +14,7 @@ what was measured on the way (limit excesses, wheel drift, the box's state).
 - **Pushes** (:mod:`pft.sim.disturbance`): a joint velocity impulse, a force on the tool through
   a joint-space admittance, a chassis push absorbed by the stance legs.
 - **Box**: held while the gripper is closed near its grasp point; released near the platform it
-  rests on it, elsewhere it drops to the ground.
+  rests on it, elsewhere it drops to the ground (the surface it stood on, ``ground``).
 
 The model, its equations and the reasons for the defaults: ``docs/simulation.md``.
 """
@@ -164,6 +164,7 @@ class _Box:
     position: FloatArray  # grasp point (top centre), shape (3,) [m]
     height: float  # [m]
     platform: FloatArray | None  # platform top centre, shape (3,) [m]
+    ground: float = 0.0  # height of the surface the box falls to [m]
     state: BoxState = "ground"
     offset: FloatArray = field(default_factory=lambda: np.zeros(3))  # box - tool while held
 
@@ -180,6 +181,8 @@ class Plant:
             for no box.
         platform: the platform's top centre, shape (3,) [m], or None.
         box_height: the box's height [m] (its bottom is this far below the grasp point).
+        ground: height of the surface the box stands on and falls to when released off the
+            platform [m] (the ground, or the top of the scene's support).
 
     Raises:
         PlantError: ``q0`` of the wrong shape or not finite, bad box or platform.
@@ -194,6 +197,7 @@ class Plant:
         box: FloatArray | None = None,
         platform: FloatArray | None = None,
         box_height: float = 0.0,
+        ground: float = 0.0,
     ) -> None:
         self.robot = robot
         self.config = PlantConfig() if config is None else config
@@ -215,7 +219,7 @@ class Plant:
         self._index = {n: i for i, n in enumerate(self._names)}
         self._stance = tuple(robot.stance_frames) if robot.floating_base else ()
         self._tool_chain = robot.chain_joints(robot.tool_frame)
-        self.reset(q0, box=box, platform=platform, box_height=box_height)
+        self.reset(q0, box=box, platform=platform, box_height=box_height, ground=ground)
 
     # ------------------------------------------------------------------ state
 
@@ -226,6 +230,7 @@ class Plant:
         box: FloatArray | None = None,
         platform: FloatArray | None = None,
         box_height: float = 0.0,
+        ground: float = 0.0,
     ) -> RobotState:
         """Put the robot at rest at ``q0``, fix the stance wheels' ground points, place the box.
 
@@ -234,6 +239,7 @@ class Plant:
             box: the box's grasp point, shape (3,) [m], or None.
             platform: the platform's top centre, shape (3,) [m], or None.
             box_height: the box's height [m].
+            ground: height of the surface the box falls to off the platform [m].
 
         Returns:
             The state at time 0.
@@ -266,10 +272,13 @@ class Plant:
             b = _point(box, "box")
             if not (math.isfinite(box_height) and box_height >= 0.0):
                 raise PlantError(f"box_height must be >= 0 [m], got {box_height}")
+            if not math.isfinite(ground):
+                raise PlantError(f"ground must be a finite height [m], got {ground}")
             self._box = _Box(
                 position=b,
                 height=float(box_height),
                 platform=None if platform is None else _point(platform, "platform"),
+                ground=float(ground),
             )
             self.metrics.box_state = "ground"
         self._record_limits()
@@ -554,7 +563,7 @@ class Plant:
                 )
                 box.state = "platform"
                 return
-        box.position = np.array([box.position[0], box.position[1], box.height])
+        box.position = np.array([box.position[0], box.position[1], box.ground + box.height])
         box.state = "dropped"
 
     def _carry_box(self) -> None:
