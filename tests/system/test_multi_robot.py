@@ -9,10 +9,13 @@ and moves, states, statuses and facts come keyed by name.
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 from processes import Samples
 
 import robot_models
@@ -150,7 +153,7 @@ def test_two_robots_of_one_model_run_side_by_side_without_crosstalk(
         for name, tube in (("arm_a", tube_a), ("arm_b", tube_b)):
             recent = statuses(watched[(name, "status")])[-10:]
             assert {m.status.tube_id for m in recent} == {tube.id()}, name
-            assert all(m.extra["tubes"] == 1 for m in recent), name
+            assert all(m.extra["tubes_rejected"] == 0 for m in recent), name
         assert facts(session, "arm_b")["commands_applied"] > 0
     finally:
         for queryable in served:
@@ -163,3 +166,28 @@ def test_two_robots_of_one_model_run_side_by_side_without_crosstalk(
     for name in NAMES:
         system.stop_cleanly(f"executor_{name}", within=2.0)
         system.stop_cleanly(f"sim_{name}", within=2.0)
+
+
+@pytest.mark.slow
+def test_the_demo_of_a_robot_file_runs_under_its_name(tmp_path: Path) -> None:
+    """``pft demo --robot FILE`` with a relative path: every process keyed by the file's name."""
+    (tmp_path / "cell").mkdir()
+    (tmp_path / "cell" / "left.toml").write_text(ROBOT_FILE.format(name="left_ur5"), "utf-8")
+    out = tmp_path / "demo_out"
+    argv = ["demo", "--robot", "cell/left.toml", "--out", str(out), "--no-progress"]
+    done = subprocess.run(
+        [sys.executable, "-m", "pft", *argv],
+        capture_output=True,
+        text=True,
+        timeout=180,
+        cwd=tmp_path,
+    )
+    assert done.returncode == 0, done.stdout + done.stderr
+    report = json.loads((out / "report.json").read_text())
+    assert report["success"] is True and all(report["checks"].values()), report["checks"]
+    assert report["box_state"] == "platform"
+    executor = (out / "logs" / "executor.log").read_text()
+    assert f"executor for left_ur5 (from {tmp_path / 'cell' / 'left.toml'}) on pft/left_ur5/*" in (
+        executor
+    )
+    assert "publishing pft/left_ur5/state" in (out / "logs" / "robot.log").read_text()
