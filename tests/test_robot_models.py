@@ -390,4 +390,4 @@ def test_show_robot_unknown_names_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "unknown configuration 'sit' of 'athlete'; available: manipulate, stand" in err
     assert pft(["show-robot", "hexapod", "-o", str(tmp_path / "x.png")]) == 2
-    assert "available robots: athlete, panda, ur10, ur5" in capsys.readouterr().err
+    assert f"available robots: {', '.join(robot_models.available())}" in capsys.readouterr().err
