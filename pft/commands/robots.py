@@ -33,15 +33,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print JSON instead of text")
 
 
-def _source(robot: Robot) -> Path | None:
-    source = getattr(robot, "source", None)
-    return None if source is None else Path(source)
-
-
 def _configurations(robot: Robot) -> list[str]:
     """The robot's configuration names, its default first."""
-    default = str(robot.default_configuration)
-    return [default, *(c for c in robot.configurations if c != default)]
+    return list(robot.configurations)
 
 
 def summary(robot: Robot) -> dict[str, Any]:
@@ -51,7 +45,7 @@ def summary(robot: Robot) -> dict[str, Any]:
     ``stance_frames`` (names), ``configurations`` (default first), ``default_configuration``,
     ``source`` (the robot file, or None).
     """
-    source = _source(robot)
+    source = robot.source
     return {
         "name": robot.name,
         "joints": robot.n_joints,
