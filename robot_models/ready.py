@@ -30,7 +30,7 @@ the wrist slightly more dexterous. With k < 6 joints it is the k-th singular val
 **Pick-and-place preferences (penalties).** In the base frame (the world for a fixed base, the
 root body for a floating one; x forward, z up), with ``p`` the tool, ``r`` the first chain
 joint's origin and ``s`` the shoulder (the origin of the first chain joint whose axis is more
-than 45 degrees from vertical):
+than 45 degrees from vertical in the default configuration):
 
 - pointing down: the tool axis within :data:`DOWN_CONE` of straight down. The tool axis is the
   direction from the tool frame's parent joint to the tool frame's origin when they are more
