@@ -468,7 +468,11 @@ def _lock(spec: RobotFile, model: pin.Model) -> pin.Model:
             raise spec.error(key, f"{value:.6g} is outside the joint's limits [{lo:.6g}, {hi:.6g}]")
         q[model.idx_qs[j]] = value
         ids.append(j)
-    return pin.buildReducedModel(model, ids, q)
+    try:
+        return pin.buildReducedModel(model, ids, q)
+    except (RuntimeError, ValueError) as exc:
+        names_ = ", ".join(spec.locked_joints)
+        raise spec.error("locked_joints", f"Pinocchio cannot lock {names_}: {exc}") from exc
 
 
 def _limits(

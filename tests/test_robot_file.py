@@ -325,3 +325,17 @@ def test_not_toml_and_unknown_names(tmp_path):
     err = error_of(write(tmp_path, locked))
     assert err.key == "locked_joints.wrist_3" and "near names: wrist_3_joint" in err.reason
     assert math.isfinite(DEFAULT_ACCELERATION)
+
+
+def test_a_lock_pinocchio_refuses_is_named(tmp_path):
+    # SO-100: its gripper joint and a link are both named "gripper", so locking it is ambiguous
+    text = """
+        name = "so100"
+        urdf = "erd:so_arm_description/urdf/so100.urdf"
+        base = "fixed"
+        tool_frame = "Fixed_Jaw"
+        locked_joints = { gripper = 0.0 }
+        [configurations.zero]
+        """
+    err = error_of(write(tmp_path, text))
+    assert err.key == "locked_joints" and "Pinocchio cannot lock gripper" in err.reason
