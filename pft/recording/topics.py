@@ -33,6 +33,7 @@ the services only hand over the bytes they already have.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Final
 
@@ -251,3 +252,21 @@ def open_bus_recorder(
         custom[NAME_KEY] = str(robot.name)
     recorder = Recorder(path, custom_data=custom, typestore=TYPESTORE)
     return BusRecorder(recorder, robot, command_period)
+
+
+def tee(callback: Callable[[Any], None], record: Callable[[bytes], None] | None) -> Any:
+    """A Zenoh subscriber callback that records each sample's payload, then calls ``callback``.
+
+    Args:
+        callback: the subscriber's own callback.
+        record: a :class:`BusRecorder` method (``state``, ``command``, ...), or None: then
+            ``callback`` itself is returned.
+    """
+    if record is None:
+        return callback
+
+    def on_sample(sample: Any) -> None:
+        record(sample.payload.to_bytes())
+        callback(sample)
+
+    return on_sample
