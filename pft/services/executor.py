@@ -14,6 +14,12 @@ nothing blocks inside Zenoh):
   key once, so it gets the tube even when it starts after the learner published it.
 - ``pft/<robot>/state``: the robot's measured state (binary ``pft.state/1``). Only the newest
   is kept.
+- ``pft/<robot>/pause``: ``{"schema": "pft.pause/1", "paused": true}`` pauses the executor,
+  ``false`` resumes it (:func:`encode_pause`; ``pft send pause``, the web view's button). While
+  paused, every state is answered with the braking command of a stale state (below) and a
+  ``decelerating`` status whose ``last_error`` says it is paused (``extra.paused`` is true);
+  the tube clock stands still. On resume the executor continues from the measured state. A
+  malformed pause payload is counted as rejected and changes nothing.
 
 The loop: every new state is stepped through the executor at once (one MPC solve) and the
 command and the status are put on ``pft/<robot>/command`` and ``pft/<robot>/status``. So the
@@ -45,7 +51,7 @@ tube naming the robot, the tube id and what is out of reach.
 
 The status carries ``extra``: ``state_age_ms`` (the state's arrival to the start of its
 step), ``daemon_ms`` (the state's arrival to its command being encoded, ready to put),
-``rate_hz`` (commands per second over the last second), counts of ``states``,
+``rate_hz`` (commands per second over the last second), ``paused``, counts of ``states``,
 ``states_rejected``, ``tubes``, ``tubes_rejected``, and ``tube_rejected`` (the last
 rejection's reason) when there was one.
 """
@@ -55,6 +61,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import gc
+import json
 import logging
 import math
 import threading
@@ -77,6 +84,50 @@ log = logging.getLogger("pft.executor")
 
 POLL_PERIOD: Final = 0.02
 """Longest the loop sleeps without checking the stop flag and the state's age [s]."""
+
+PAUSE_SCHEMA: Final = "pft.pause/1"
+"""The ``schema`` of a pause payload on ``pft/<robot>/pause``."""
+PAUSE_MAX_BYTES: Final = 1024
+"""Largest pause payload read [bytes]."""
+PAUSED: Final = "paused by an operator (pft/<robot>/pause); braking and holding"
+"""The ``last_error`` of a status while paused (``<robot>`` is the robot's name)."""
+
+
+class PauseError(PftError):
+    """A pause payload is malformed."""
+
+
+def pause_key(robot: str) -> str:
+    """The key ``pft/<robot>/pause`` of robot ``robot`` (its name, the key chunk)."""
+    return f"{bus.PREFIX}/{bus.Keys(robot).robot}/pause"
+
+
+def encode_pause(paused: bool) -> bytes:
+    """The pause payload: ``{"schema": "pft.pause/1", "paused": <paused>}`` as UTF-8 JSON."""
+    return json.dumps({"schema": PAUSE_SCHEMA, "paused": bool(paused)}).encode()
+
+
+def decode_pause(payload: bytes | bytearray | memoryview | str) -> bool:
+    """Whether a pause payload pauses (True) or resumes (False).
+
+    Raises:
+        PauseError: not strict JSON of at most :data:`PAUSE_MAX_BYTES`, another schema, or
+            ``paused`` missing or not a boolean (the message names what is wrong).
+    """
+    from learner.io.safe_json import clip_repr, load_json
+
+    obj = load_json(
+        payload, "pause payload", max_bytes=PAUSE_MAX_BYTES, error=lambda r: PauseError(r)
+    )
+    if not isinstance(obj, dict) or obj.get("schema") != PAUSE_SCHEMA:
+        raise PauseError(f"pause payload: expected an object with schema {PAUSE_SCHEMA!r}")
+    unknown = sorted(set(obj) - {"schema", "paused"})
+    if unknown:
+        raise PauseError(f"pause payload: unknown key(s) {clip_repr(unknown)}")
+    paused = obj.get("paused")
+    if not isinstance(paused, bool):
+        raise PauseError(f"pause payload, paused: expected true or false, got {clip_repr(paused)}")
+    return paused
 
 
 class Controller(Protocol):
@@ -268,6 +319,8 @@ class DaemonCore:
             "tubes_rejected": 0,
         }
         self.learner_alive = False
+        self.paused = False
+        """Paused by an operator (``pft/<robot>/pause``): brake and hold until resumed."""
         self.name = str(robot.name)
         """The robot's name: the chunk of its keys, and who the log lines are about."""
         self.keys = bus.Keys(self.name)
@@ -347,6 +400,27 @@ class DaemonCore:
         self.last_state, self.last_state_arrival = state, arrival
         return state
 
+    def offer_pause(self, payload: bytes) -> None:
+        """Pause or resume from a pause payload; a malformed one is counted and changes nothing."""
+        try:
+            paused = decode_pause(payload)
+        except PauseError as exc:
+            self.counts["pauses_rejected"] = self.counts.get("pauses_rejected", 0) + 1
+            self.rejections.rejected(pause_key(self.name), f"pause rejected: {exc}")
+            return
+        if paused == self.paused:
+            return
+        self.paused = paused
+        reason = PAUSED.replace("<robot>", self.name)
+        if paused:
+            log.info("robot %s: %s", self.name, reason)
+        else:
+            log.info(
+                "robot %s: resumed by an operator; continuing from the measured state", self.name
+            )
+            if self.problem == reason:
+                self.problem = None
+
     # ------------------------------------------------------------------ outputs
 
     def rate_hz(self, now: float) -> float:
@@ -358,6 +432,7 @@ class DaemonCore:
     def _extra(self, now: float, arrival: float | None) -> dict[str, Any]:
         extra: dict[str, Any] = dict(self.counts)
         extra["learner_alive"] = self.learner_alive
+        extra["paused"] = self.paused
         extra["rate_hz"] = self.rate_hz(now)
         if arrival is not None:
             extra["state_age_ms"] = 1e3 * (now - arrival)
@@ -526,10 +601,12 @@ def run_daemon(
     wake = threading.Event()
     state_slot = Inbox(wake)
     tube_slot = Slot(wake)
+    pause_slot = Slot(wake)
     with bus.open_session(options) as session:
         subs = [
             session.declare_subscriber(keys.state, state_slot.on_sample),
             session.declare_subscriber(keys.tube, tube_slot.on_sample),
+            session.declare_subscriber(pause_key(core.name), pause_slot.on_sample),
         ]
         command_pub = bus.declare_stream_publisher(session, keys.command, codec.COMMAND_ENCODING)
         status_pub = session.declare_publisher(
@@ -562,6 +639,7 @@ def run_daemon(
                 command_pub,
                 status_pub,
                 ask_for_tube,
+                pause_slot,
             )
         finally:
             token.undeclare()
@@ -603,6 +681,7 @@ def _loop(
     command_pub: zenoh.Publisher,
     status_pub: zenoh.Publisher,
     ask_for_tube: Callable[[], None],
+    pause_slot: Slot | None = None,
 ) -> None:
     next_idle = time.monotonic()
     next_brake = time.monotonic()
@@ -645,6 +724,9 @@ def _loop(
             if first and core.controller is not None:
                 gc.collect()
                 gc.freeze()
+        pause = None if pause_slot is None else pause_slot.take()
+        if pause is not None:
+            core.offer_pause(pause[0])
         fresh = None
         state = None
         for payload, arrival in state_slot.take_all():
@@ -652,7 +734,14 @@ def _loop(
             if decoded is not None:
                 fresh, state = (payload, arrival), decoded
         now = time.monotonic()
-        if fresh is not None and state is not None and core.controller is not None:
+        if fresh is not None and state is not None and core.controller is not None and core.paused:
+            core.stale = False
+            brake_cmd, status = core.brake(state.stamp, PAUSED.replace("<robot>", core.name))
+            if brake_cmd is not None:
+                command_pub.put(brake_cmd)
+            status_pub.put(status)
+            next_brake = now + settings.dt
+        elif fresh is not None and state is not None and core.controller is not None:
             if core.stale:
                 log.info("states are back; resuming from the measured state")
                 core.stale = False
