@@ -38,6 +38,9 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "executor": ("pft.commands.executor", "run the executor daemon on Zenoh"),
     "sim": ("pft.commands.sim", "run the simulated robot on Zenoh"),
     "demo": ("pft.commands.demo", "run the whole system on the box-to-platform task"),
+    "replay": ("pft.commands.replay", "draw a recorded run again, or put it back on the bus"),
+    "record-demo": ("pft.commands.record_demo", "record demonstrations from the bus, take by take"),
+    "import-bag": ("pft.commands.import_bag", "make demonstrations from a rosbag2 or MCAP file"),
 }
 
 

@@ -28,6 +28,12 @@ What runs (:func:`run_demo`):
    (distance over time, the push marked) and ``OUT/joints.png`` (joint positions against
    their limits); a summary on stdout.
 
+The demo records everything it sees on the bus (states, commands, statuses, tubes, pushes,
+environments, the simulator's facts, and at the end its report) to ``OUT/run.mcap`` unless
+``record`` says otherwise (:mod:`pft.recording`, ``docs/recording.md``); ``pft replay
+OUT/run.mcap`` draws the figures again from it. SIGTERM ends the demo as Ctrl-C does: the
+processes are stopped and the recording is closed with its summary.
+
 The demo succeeds (exit 0) when the tube was completed, the push was recovered, no joint
 left its limits, the box ended on the platform, and every process stopped cleanly.
 
@@ -41,8 +47,11 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import signal
 import sys
+import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, Final
 
@@ -93,13 +102,23 @@ class _Progress:
             self.bar.close()
 
 
-def run_demo(settings: DemoSettings, options: bus.BusOptions | None = None) -> dict[str, Any]:
+RECORDING: Final = "run.mcap"
+"""The demo's recording in its output folder, unless ``run_demo``'s ``record`` names another."""
+
+
+def run_demo(
+    settings: DemoSettings,
+    options: bus.BusOptions | None = None,
+    recording: Path | bool | None = True,
+) -> dict[str, Any]:
     """Run the demo and write its report and figures to ``settings.out``.
 
     Args:
         settings: what to run.
         options: with ``settings.external``, how to join the existing bus; otherwise ignored
             (the demo makes its own router on loopback).
+        recording: where to record the run: True for ``OUT/run.mcap`` (:data:`RECORDING`),
+            a path, or False/None for no recording.
 
     Returns:
         The report (also written to ``OUT/report.json``); ``report["success"]`` says whether
@@ -108,9 +127,6 @@ def run_demo(settings: DemoSettings, options: bus.BusOptions | None = None) -> d
     Raises:
         DemoError: the system could not be brought up.
     """
-    from learner.io.environment_file import write_environment
-    from pft.sim import box_task
-
     out = Path(settings.out)
     out.mkdir(parents=True, exist_ok=True)
     for stale in ("report.json", *FIGURES):
@@ -123,8 +139,36 @@ def run_demo(settings: DemoSettings, options: bus.BusOptions | None = None) -> d
             raise DemoError("an external demo needs the bus options of the running system")
         external = options
     record = Recording()
+    if recording is True:
+        recording_path: Path | None = out / RECORDING
+    else:
+        recording_path = Path(recording) if recording else None
     progress = _Progress(settings.progress)
     push = PushTimeline()
+    with _sigterm_interrupts():
+        recorder = None if recording_path is None else _open_recording(recording_path, settings)
+        try:
+            return _run(settings, external, keys, record, push, progress, recorder, wall0)
+        finally:
+            if recorder is not None:
+                recorder.close()
+
+
+def _run(
+    settings: DemoSettings,
+    external: bus.BusOptions | None,
+    keys: bus.Keys,
+    record: Recording,
+    push: PushTimeline,
+    progress: _Progress,
+    recorder: Any,
+    wall0: float,
+) -> dict[str, Any]:
+    """:func:`run_demo` once its settings are checked and its recording is open."""
+    from learner.io.environment_file import write_environment
+    from pft.sim import box_task
+
+    out = Path(settings.out)
     finished = False
     timed_out = False
     stopped: dict[str, Stopped] = {}
@@ -142,12 +186,7 @@ def run_demo(settings: DemoSettings, options: bus.BusOptions | None = None) -> d
                 write_environment(env_path, env)
                 system = stack.enter_context(LoopbackSystem(out / "logs", CONNECT_TIMEOUT))
                 session = system.session
-            subs = [
-                session.declare_subscriber(keys.status, record.on_status),
-                session.declare_subscriber(keys.state, record.on_state),
-                session.declare_subscriber(keys.tube, record.on_tube),
-                session.declare_subscriber(keys.sim, record.on_sim),
-            ]
+            subs = _subscribe(session, keys, record, recorder)
             token = session.liveliness().declare_token(keys.alive("demo"))
             if system is None:
                 print("demo: watching", flush=True)
@@ -173,9 +212,76 @@ def run_demo(settings: DemoSettings, options: bus.BusOptions | None = None) -> d
         progress.close()
     wall = time.monotonic() - wall0
     report = build_report(settings, record, push, sim_facts, stopped, finished, timed_out, wall)
+    if recorder is not None:
+        recorder.report(json.dumps(report).encode())
+        summary = recorder.close()
+        report["recording"] = {
+            "path": str(summary.path),
+            "messages": summary.messages,
+            "dropped": summary.dropped,
+            "closed": summary.closed,
+        }
     write_figures(settings, record, push, report)
     (out / "report.json").write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
     return report
+
+
+@contextlib.contextmanager
+def _sigterm_interrupts() -> Iterator[None]:
+    """Within the block SIGTERM raises KeyboardInterrupt (main thread only), as Ctrl-C does.
+
+    So ``kill PID`` stops the demo's processes and closes its recording with its summary.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _open_recording(path: Path, settings: DemoSettings) -> Any:
+    """The demo's :class:`pft.recording.topics.BusRecorder`."""
+    import robot_models
+    from pft.recording.topics import open_bus_recorder
+
+    robot = robot_models.load(settings.robot)
+    return open_bus_recorder(path, robot, "demo", _robot_arg(settings.robot), settings.dt)
+
+
+def _subscribe(
+    session: zenoh.Session, keys: bus.Keys, record: Recording, recorder: Any
+) -> list[Any]:
+    """The demo's subscribers: what the report needs, and, when recording, every topic."""
+    from pft.recording.topics import tee
+
+    def on(method: str) -> Any:
+        return None if recorder is None else getattr(recorder, method)
+
+    subs = [
+        session.declare_subscriber(keys.status, tee(record.on_status, on("status"))),
+        session.declare_subscriber(keys.state, tee(record.on_state, on("state"))),
+        session.declare_subscriber(keys.tube, tee(record.on_tube, on("tube"))),
+        session.declare_subscriber(keys.sim, tee(record.on_sim, on("sim"))),
+    ]
+    if recorder is not None:
+        for key, method in (
+            (keys.command, recorder.command),
+            (keys.disturb, recorder.disturb),
+            (keys.environment, recorder.environment),
+        ):
+            subs.append(session.declare_subscriber(key, tee(_ignore, method)))
+    return subs
+
+
+def _ignore(sample: zenoh.Sample) -> None:
+    """A subscriber callback that only records (through :func:`pft.recording.topics.tee`)."""
 
 
 def _robot_name(robot: str) -> str:

@@ -39,6 +39,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="start nothing: watch and push the system on the bus given by the Zenoh flags",
     )
+    parser.add_argument(
+        "--record",
+        type=Path,
+        metavar="FILE.mcap",
+        help="record the run to this MCAP file (default OUT/run.mcap; docs/recording.md)",
+    )
+    parser.add_argument("--no-record", action="store_true", help="record nothing")
     bus.add_bus_arguments(parser)
 
 
@@ -55,8 +62,11 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         external=args.external,
     )
-    report = run_demo(settings, bus.options_from_args(args) if args.external else None)
+    recording = False if args.no_record else (args.record or True)
+    report = run_demo(settings, bus.options_from_args(args) if args.external else None, recording)
     for line in summary_lines(report):
         print(line)
     print(f"report and figures: {settings.out}/")
+    if "recording" in report:
+        print(f"recording: {report['recording']['path']} (pft replay FILE draws it again)")
     return 0 if report["success"] else 1
