@@ -10,6 +10,7 @@ import logging
 
 from pft import bus
 from pft.commands.robot_arg import load_robot
+from pft.ros2.topics import add_ros2_arguments, ros2_from_args
 from pft.services.executor import DaemonSettings, run_daemon
 
 
@@ -27,6 +28,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
     bus.add_bus_arguments(parser)
+    add_ros2_arguments(parser, command=True)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -39,5 +41,10 @@ def run(args: argparse.Namespace) -> int:
         level=str(args.log_level).upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s"
     )
     robot = load_robot(args.robot)
-    settings = DaemonSettings(robot=args.robot, dt=args.dt, max_state_age=args.max_state_age)
+    settings = DaemonSettings(
+        robot=args.robot,
+        dt=args.dt,
+        max_state_age=args.max_state_age,
+        ros2=ros2_from_args(args),
+    )
     return run_daemon(bus.options_from_args(args), settings, robot=robot)

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from pft import bus
 from pft.commands.robot_arg import key_name
+from pft.ros2.topics import add_ros2_arguments, ros2_from_args
 from pft.services.learner import LearnerSettings, run_learner
 
 
@@ -28,6 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
     bus.add_bus_arguments(parser)
+    add_ros2_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -45,5 +47,6 @@ def run(args: argparse.Namespace) -> int:
         label=args.label,
         environment=args.environment,
         progress=not args.no_progress,
+        ros2=ros2_from_args(args),
     )
     return run_learner(bus.options_from_args(args), settings)

@@ -13,6 +13,7 @@ from typing import Any
 
 from pft import bus
 from pft.commands.robot_arg import load_robot
+from pft.ros2.topics import add_ros2_arguments, ros2_from_args
 from pft.services.robot import SimSettings, run_sim, scene_settings
 
 
@@ -49,6 +50,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
     bus.add_bus_arguments(parser)
+    add_ros2_arguments(parser, command=True)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -64,6 +66,7 @@ def run(args: argparse.Namespace) -> int:
         "time_scale": args.time_scale,
         "command_timeout": args.command_timeout,
         "lockstep": args.lockstep,
+        "ros2": ros2_from_args(args),
     }
     if args.configuration:
         common["configuration"] = args.configuration

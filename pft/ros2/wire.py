@@ -426,9 +426,13 @@ class Ros2Node:
         typename: str,
         callback: Callable[[Any, MessageInfo], None],
         qos: QoS = DEFAULT_QOS,
+        on_reject: Callable[[str], None] | None = None,
     ) -> Ros2Subscriber:
-        """A subscription to ``topic`` handing each decoded message to ``callback``."""
-        sub = Ros2Subscriber(self, topic, typename, callback, qos)
+        """A subscription to ``topic`` handing each decoded message to ``callback``.
+
+        ``on_reject(reason)`` is called (in Zenoh's thread) for each rejected sample.
+        """
+        sub = Ros2Subscriber(self, topic, typename, callback, qos, on_reject)
         self._entities.append(sub)
         return sub
 
@@ -577,6 +581,7 @@ class Ros2Subscriber:
         typename: str,
         callback: Callable[[Any, MessageInfo], None],
         qos: QoS,
+        on_reject: Callable[[str], None] | None = None,
     ) -> None:
         self.fqn = fully_qualified_name(topic, node.namespace)
         self.typename = typename
@@ -596,6 +601,7 @@ class Ros2Subscriber:
             qos,
         )
         self._callback = callback
+        self._on_reject = on_reject
         self._lock = threading.Lock()
         self._rejections = RejectionLog(log)
         self.received = 0
@@ -627,6 +633,11 @@ class Ros2Subscriber:
             self.rejected += 1
             self.last_error = reason
             self._rejections.rejected(self.fqn, reason)
+        if self._on_reject is not None:
+            try:
+                self._on_reject(reason)
+            except Exception:  # never raise into Zenoh's thread
+                log.exception("rejection callback of %s failed", self.fqn)
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
         try:

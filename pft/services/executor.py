@@ -53,7 +53,18 @@ The status carries ``extra``: ``state_age_ms`` (the state's arrival to the start
 step), ``daemon_ms`` (the state's arrival to its command being encoded, ready to put),
 ``rate_hz`` (commands per second over the last second), ``paused``, counts of ``states``,
 ``states_rejected``, ``tubes``, ``tubes_rejected``, and ``tube_rejected`` (the last
-rejection's reason) when there was one.
+rejection's reason) when there was one, and ``state_source`` (``pft`` or ``ros2``).
+
+**ROS 2** (``ros2`` settings, ``pft executor --ros2``): the daemon is also the ROS 2 node
+``pft_executor``. Its state input is then ``sensor_msgs/msg/JointState`` on ``joint_states``
+(and, for a floating base, the newest ``nav_msgs/msg/Odometry`` on ``odom``) *instead of*
+``pft/<robot>/state``, so a real robot's ``joint_state_broadcaster`` can feed it (joints in
+any order, extra joints ignored; a message missing a joint of the robot is a rejected state).
+Besides ``pft/<robot>/command`` and ``pft/<robot>/status`` it publishes every command as a
+one-point ``trajectory_msgs/msg/JointTrajectory`` or a ``std_msgs/msg/Float64MultiArray`` of
+positions or velocities (``--ros2-command``), the gripper as ``std_msgs/msg/Bool`` on
+``pft/gripper``, and every status as ``diagnostic_msgs/msg/DiagnosticArray`` on
+``diagnostics`` (:mod:`pft.ros2.topics`, ``docs/ros2.md``).
 """
 
 from __future__ import annotations
@@ -79,6 +90,7 @@ from executor.state import Command, RobotState, Status
 from learner.errors import LearnerError
 from pft import bus, codec
 from pft.errors import PftError
+from pft.ros2.topics import Ros2Settings
 
 log = logging.getLogger("pft.executor")
 
@@ -165,6 +177,8 @@ class DaemonSettings:
         tube_query_timeout: how long the start-up query for a tube waits [s].
         min_tube_interval: at most one tube payload is validated and switched to per this
             interval [s]; the newest one waiting is taken, older ones are dropped unread.
+        ros2: speak ROS 2 (joint states in, command and diagnostics out), or None for pft's
+            keys only.
     """
 
     robot: str = "athlete"
@@ -173,6 +187,7 @@ class DaemonSettings:
     idle_status_period: float = 0.2
     tube_query_timeout: float = 1.0
     min_tube_interval: float = 0.5
+    ros2: Ros2Settings | None = None
 
     def __post_init__(self) -> None:
         for name in (
@@ -254,7 +269,11 @@ class Inbox:
 
     def on_sample(self, sample: zenoh.Sample) -> None:
         """A Zenoh subscriber callback."""
-        self._items.append((sample.payload.to_bytes(), time.monotonic()))
+        self.put(sample.payload.to_bytes())
+
+    def put(self, data: bytes, arrival: float | None = None) -> None:
+        """Append a payload (arrival: ``time.monotonic()`` [s], now when None)."""
+        self._items.append((data, time.monotonic() if arrival is None else arrival))
         self.received += 1
         if self._wake is not None:
             self._wake.set()
@@ -329,6 +348,9 @@ class DaemonCore:
         self.rejections = bus.RejectionLog(log)
         """The log lines of rejected payloads, at most one per key per second."""
         self._command_times: collections.deque[float] = collections.deque(maxlen=512)
+        self.state_source = "pft" if settings.ros2 is None else "ros2"
+        self.sent_status: tuple[Status, dict[str, Any]] | None = None
+        """The status last encoded and its ``extra`` (for the ROS 2 diagnostics)."""
 
     # ------------------------------------------------------------------ inputs
 
@@ -387,6 +409,16 @@ class DaemonCore:
             self.problem = f"state rejected: {exc}"
             self.rejections.rejected(self.keys.state, self.problem)
             return None
+        return self._accept_state(state, arrival)
+
+    def reject_state(self, source: str, reason: str) -> None:
+        """Count a state rejected before decoding (a ROS 2 message that is no state)."""
+        self.counts["states_rejected"] += 1
+        self.state_rejected = reason
+        self.problem = f"state rejected: {reason}"
+        self.rejections.rejected(source, self.problem)
+
+    def _accept_state(self, state: RobotState, arrival: float) -> RobotState | None:
         last = self.last_state
         fresh = (
             self.last_state_arrival is not None
@@ -434,6 +466,7 @@ class DaemonCore:
         extra["learner_alive"] = self.learner_alive
         extra["paused"] = self.paused
         extra["rate_hz"] = self.rate_hz(now)
+        extra["state_source"] = self.state_source
         if arrival is not None:
             extra["state_age_ms"] = 1e3 * (now - arrival)
         if self.tube_rejected is not None:
@@ -475,7 +508,11 @@ class DaemonCore:
         self._command_times.append(now)
         extra = self._extra(start, arrival)
         extra["daemon_ms"] = 1e3 * (now - arrival)
-        return command_bytes, codec.encode_status(self._with_problem(status), extra)
+        return command_bytes, self._encode_status(self._with_problem(status), extra)
+
+    def _encode_status(self, status: Status, extra: dict[str, Any]) -> bytes:
+        self.sent_status = (status, extra)
+        return codec.encode_status(status, extra)
 
     def _log_unreachable(self, status: Status) -> None:
         """Log, once per tube, that the tool chain cannot reach the tube, and what is out of it.
@@ -519,7 +556,7 @@ class DaemonCore:
             self._command_times.append(time.monotonic())
         status = self._status("decelerating", stamp, gripper)
         now = time.monotonic()
-        return command_bytes, codec.encode_status(status, self._extra(now, self.last_state_arrival))
+        return command_bytes, self._encode_status(status, self._extra(now, self.last_state_arrival))
 
     def _note(self, command: Command) -> None:
         """Tell the controller which command was sent instead of its own."""
@@ -551,7 +588,7 @@ class DaemonCore:
         else:
             why = self.problem or "waiting for the robot's state"
         status = dataclasses.replace(self._status("idle", stamp, False), last_error=why)
-        return codec.encode_status(status, self._extra(time.monotonic(), self.last_state_arrival))
+        return self._encode_status(status, self._extra(time.monotonic(), self.last_state_arrival))
 
 
 class DaemonStateError(PftError):
@@ -604,14 +641,19 @@ def run_daemon(
     pause_slot = Slot(wake)
     with bus.open_session(options) as session:
         subs = [
-            session.declare_subscriber(keys.state, state_slot.on_sample),
             session.declare_subscriber(keys.tube, tube_slot.on_sample),
             session.declare_subscriber(pause_key(core.name), pause_slot.on_sample),
         ]
+        ros = None
+        if settings.ros2 is None:
+            subs.append(session.declare_subscriber(keys.state, state_slot.on_sample))
+        else:  # the state comes from ROS 2 instead
+            ros = _ExecutorRos2(session, core, settings.ros2, state_slot)
         command_pub = bus.declare_stream_publisher(session, keys.command, codec.COMMAND_ENCODING)
         status_pub = session.declare_publisher(
             keys.status, encoding=zenoh.Encoding(codec.STATUS_ENCODING)
         )
+        out = _Outputs(core, command_pub, status_pub, ros)
 
         def on_alive(sample: zenoh.Sample) -> None:
             core.learner_alive = sample.kind == zenoh.SampleKind.PUT
@@ -636,12 +678,13 @@ def run_daemon(
                 wake,
                 state_slot,
                 tube_slot,
-                command_pub,
-                status_pub,
+                out,
                 ask_for_tube,
                 pause_slot,
             )
         finally:
+            if ros is not None:
+                ros.close()
             token.undeclare()
             for sub in subs:
                 sub.undeclare()
@@ -678,8 +721,7 @@ def _loop(
     wake: threading.Event,
     state_slot: Inbox,
     tube_slot: Slot,
-    command_pub: zenoh.Publisher,
-    status_pub: zenoh.Publisher,
+    out: _Outputs,
     ask_for_tube: Callable[[], None],
     pause_slot: Slot | None = None,
 ) -> None:
@@ -729,6 +771,8 @@ def _loop(
             core.offer_pause(pause[0])
         fresh = None
         state = None
+        if out.ros is not None:
+            out.ros.take_rejections()
         for payload, arrival in state_slot.take_all():
             decoded = core.offer_state(payload, arrival)
             if decoded is not None:
@@ -738,8 +782,8 @@ def _loop(
             core.stale = False
             brake_cmd, status = core.brake(state.stamp, PAUSED.replace("<robot>", core.name))
             if brake_cmd is not None:
-                command_pub.put(brake_cmd)
-            status_pub.put(status)
+                out.command(brake_cmd)
+            out.status(status)
             next_brake = now + settings.dt
         elif fresh is not None and state is not None and core.controller is not None:
             if core.stale:
@@ -753,12 +797,12 @@ def _loop(
                 log.error(core.problem)
                 brake_cmd, status = core.brake(state.stamp, core.problem)
                 if brake_cmd is not None:
-                    command_pub.put(brake_cmd)
+                    out.command(brake_cmd)
             else:
-                command_pub.put(command)
+                out.command(command)
                 if core.problem is not None and not core.problem.startswith("tube rejected"):
                     core.problem = None  # reported on this tick's status; control is back
-            status_pub.put(status)
+            out.status(status)
             next_brake = now + settings.dt
         elif core.last_state_arrival is not None and core.controller is not None:
             age = now - core.last_state_arrival
@@ -773,13 +817,135 @@ def _loop(
                     core.stale = True
                 brake_cmd, status = core.brake(stamp, reason)
                 if brake_cmd is not None:
-                    command_pub.put(brake_cmd)
-                status_pub.put(status)
+                    out.command(brake_cmd)
+                out.status(status)
                 next_brake = now + settings.dt
         if (core.controller is None or core.last_state_arrival is None) and now >= next_idle:
             stamp = core.last_state.stamp if core.last_state is not None else 0.0
-            status_pub.put(core.idle_status(stamp))
+            out.status(core.idle_status(stamp))
             next_idle = now + settings.idle_status_period
         core.rejections.flush(now)
         wake.wait(POLL_PERIOD)
     core.rejections.flush(final=True)
+
+
+class _Outputs:
+    """Where the loop's command and status bytes go: pft's keys, and ROS 2 when enabled.
+
+    ``command`` and ``status`` are called right after :class:`DaemonCore` made the bytes, so
+    :attr:`DaemonCore.last_command` and :attr:`DaemonCore.sent_status` are what was sent.
+    """
+
+    def __init__(
+        self,
+        core: DaemonCore,
+        command_pub: zenoh.Publisher,
+        status_pub: zenoh.Publisher,
+        ros: _ExecutorRos2 | None,
+    ) -> None:
+        self.core = core
+        self.command_pub = command_pub
+        self.status_pub = status_pub
+        self.ros = ros
+
+    def command(self, data: bytes) -> None:
+        """Put a command on ``pft/<robot>/command`` (and as ROS 2 messages)."""
+        self.command_pub.put(data)
+        if self.ros is not None and self.core.last_command is not None:
+            self.ros.publish_command(self.core.last_command)
+
+    def status(self, data: bytes) -> None:
+        """Put a status on ``pft/<robot>/status`` (and as ROS 2 diagnostics)."""
+        self.status_pub.put(data)
+        if self.ros is not None and self.core.sent_status is not None:
+            self.ros.publish_status(*self.core.sent_status)
+
+
+class _ExecutorRos2:
+    """The daemon's ROS 2 side: joint states (+ odometry) in; command, gripper, diagnostics out.
+
+    The state callbacks (Zenoh's threads) turn a ``JointState`` (with the newest
+    ``Odometry``, floating base) into pft's state bytes and append them to the state inbox
+    like a ``pft/<robot>/state`` sample, so the loop is the same for both; a message that is
+    no state of the robot is queued as a rejection the loop counts (:meth:`take_rejections`).
+    """
+
+    def __init__(
+        self, session: zenoh.Session, core: DaemonCore, ros2: Ros2Settings, inbox: Inbox
+    ) -> None:
+        from pft.ros2 import messages, topics, wire
+
+        self._m = messages
+        self.core = core
+        self.ros2 = ros2
+        self.inbox = inbox
+        robot = core.robot
+        self.names = tuple(robot.limits.names)
+        self.floating = bool(robot.floating_base)
+        self._odom: Any = None
+        self._rejections: collections.deque[tuple[str, str]] = collections.deque(maxlen=256)
+        self.node = wire.Ros2Node(session, "pft_executor", ros2.domain, ros2.namespace)
+        self.state_sub = self.node.subscriber(
+            topics.JOINT_STATES,
+            messages.JOINT_STATE,
+            self._on_joint_state,
+            on_reject=lambda why: self._rejections.append((self.state_sub.fqn, why)),
+        )
+        self.odom_sub = None
+        if self.floating:
+            self.odom_sub = self.node.subscriber(
+                topics.ODOM,
+                messages.ODOMETRY,
+                self._on_odom,
+                on_reject=lambda why: self._rejections.append((topics.ODOM, why)),
+            )
+        self.command_pub = self.node.publisher(ros2.command_topic_name, ros2.command_type)
+        self.gripper_pub = self.node.publisher(topics.GRIPPER, messages.BOOL)
+        self.diag_pub = self.node.publisher(topics.DIAGNOSTICS, messages.DIAGNOSTIC_ARRAY)
+        log.info(
+            "ROS 2 node %s (domain %d): state from %s%s, command on %s (%s)",
+            self.node.name,
+            ros2.domain,
+            self.state_sub.fqn,
+            f" and {self.odom_sub.fqn}" if self.odom_sub is not None else "",
+            self.command_pub.fqn,
+            ros2.command_type,
+        )
+
+    def _on_odom(self, msg: Any, info: Any) -> None:
+        self._odom = msg
+
+    def _on_joint_state(self, msg: Any, info: Any) -> None:
+        arrival = time.monotonic()
+        try:
+            state = self._m.robot_state(msg, self.names, self.floating, self._odom)
+            data = codec.encode_state(state)
+        except (self._m.MessageError, ExecutorError, codec.CodecError) as exc:
+            self._rejections.append((self.state_sub.fqn, str(exc)))
+            return
+        self.inbox.put(data, arrival)
+
+    def take_rejections(self) -> None:
+        """Count, in the loop's thread, the ROS 2 states the callbacks could not read."""
+        while self._rejections:
+            source, reason = self._rejections.popleft()
+            self.core.reject_state(source, reason)
+
+    def publish_command(self, command: Command) -> None:
+        """The command as the chosen ROS 2 message, and the gripper as a ``Bool`` before it."""
+        m = self._m
+        self.gripper_pub.publish(m.gripper_bool(command.gripper_closed))
+        if self.ros2.command == "trajectory":
+            msg = m.joint_trajectory(command, self.names, self.core.settings.dt)
+        else:
+            kind = "position" if self.ros2.command == "position" else "velocity"
+            msg = m.float64_multi_array(command, kind)
+        self.command_pub.publish(msg)
+
+    def publish_status(self, status: Status, extra: dict[str, Any]) -> None:
+        """The status as a ``DiagnosticArray``."""
+        self.diag_pub.publish(self._m.diagnostic_array(status, self.core.name, extra))
+
+    def close(self) -> None:
+        """Undeclare the node, its publishers, subscribers and tokens."""
+        self.node.close()

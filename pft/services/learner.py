@@ -20,6 +20,13 @@ Subscriber and queryable callbacks only hand data to the service loop; nothing i
 inside a Zenoh callback. Rejected environments and failed queries reach the log rate-limited
 per key (:class:`pft.bus.RejectionLog`): the first of a burst in full, then at most one
 summary line a second.
+
+**ROS 2** (``ros2`` settings, ``pft learner --ros2``): the service is also the ROS 2 node
+``pft_learner`` and publishes every tube it puts on ``pft/<robot>/tube`` as
+``visualization_msgs/msg/MarkerArray`` on ``pft/tube_markers``, latched (transient local,
+depth 1: RViz or Foxglove started later still get it): the mean as a line strip, the
+covariance ellipsoids every :data:`MARKER_EVERY` steps and the environment's objects
+(:func:`pft.ros2.messages.tube_markers`, ``docs/ros2.md``).
 """
 
 from __future__ import annotations
@@ -44,11 +51,15 @@ from learner.motion_vars import MotionVariable
 from learner.tube import Tube
 from pft import bus
 from pft.errors import PftError
+from pft.ros2.topics import Ros2Settings
 
 TUBE_ENCODING: Final = "application/json;pft.tube/1"
 """Zenoh encoding of a tube payload."""
 
 log = logging.getLogger("pft.learner")
+
+MARKER_EVERY: Final = 5
+"""Steps between two covariance ellipsoids of the tube's markers."""
 
 
 class ServiceError(PftError):
@@ -67,6 +78,7 @@ class LearnerSettings:
         environment: a file with the initial environment, or None to wait for one on
             ``pft/<robot>/environment``.
         progress: show progress bars on stderr while learning.
+        ros2: publish the tube's markers on ROS 2, or None for pft's keys only.
     """
 
     demos: Path
@@ -74,6 +86,7 @@ class LearnerSettings:
     label: str | None = None
     environment: Path | None = None
     progress: bool = True
+    ros2: Ros2Settings | None = None
 
 
 class MotionModels:
@@ -312,9 +325,12 @@ def run_learner(
         queryable = session.declare_queryable(keys.tube, inbox.on_query)
         publisher = session.declare_publisher(keys.tube, encoding=zenoh.Encoding(TUBE_ENCODING))
         token: zenoh.LivelinessToken | None = None
+        markers = None if settings.ros2 is None else _TubeMarkers(session, settings.ros2)
         try:
             if first is not None:
                 publisher.put(first)
+                if markers is not None and service.tube is not None:
+                    markers.publish(service.tube)
             else:
                 log.info("waiting for an environment on %s", keys.environment)
             while not flag.is_set():
@@ -326,14 +342,38 @@ def run_learner(
                     tube = service.on_environment(data)
                     if tube is not None:
                         publisher.put(tube)
+                        if markers is not None and service.tube is not None:
+                            markers.publish(service.tube)
                 while inbox.queries and not flag.is_set():
                     _serve_query(service, keys.tube, inbox.queries.popleft())
                 service.rejections.flush()
                 inbox.wake.wait(0.1)
             service.rejections.flush(final=True)
         finally:
+            if markers is not None:
+                markers.close()
             if token is not None:
                 token.undeclare()
             queryable.undeclare()
             sub.undeclare()
     return 0
+
+
+class _TubeMarkers:
+    """The learner's ROS 2 side: the tube as a latched ``MarkerArray`` on ``pft/tube_markers``."""
+
+    def __init__(self, session: zenoh.Session, ros2: Ros2Settings) -> None:
+        from pft.ros2 import messages, topics, wire
+
+        self._m = messages
+        self.node = wire.Ros2Node(session, "pft_learner", ros2.domain, ros2.namespace)
+        self.pub = self.node.publisher(topics.TUBE_MARKERS, messages.MARKER_ARRAY, wire.LATCHED_QOS)
+        log.info("ROS 2 node %s: tube markers on %s (latched)", self.node.name, self.pub.fqn)
+
+    def publish(self, tube: Tube) -> None:
+        """Publish the markers of ``tube`` (replacing the last ones for late joiners)."""
+        self.pub.publish(self._m.tube_markers(tube, every=MARKER_EVERY))
+
+    def close(self) -> None:
+        """Undeclare the node, its publisher and tokens."""
+        self.node.close()

@@ -29,6 +29,16 @@ applied and rejected, pushes applied, and watchdog trips. It declares the liveli
 ``pft/alive/<robot>/robot``. A rejected command or push is counted there; the log gets the
 first of a burst in full and then at most one summary a second per key
 (:class:`pft.bus.RejectionLog`).
+
+**ROS 2** (``ros2`` settings, ``pft sim --ros2``): the process is also the ROS 2 node
+``pft_sim``. Every state it puts on ``pft/<robot>/state`` it also publishes as
+``sensor_msgs/msg/JointState`` on ``joint_states`` (and, on a floating base, as
+``nav_msgs/msg/Odometry`` on ``odom``), and it takes its command from ROS 2 *instead of*
+``pft/<robot>/command``: a ``trajectory_msgs/msg/JointTrajectory`` (its first point) or a
+``std_msgs/msg/Float64MultiArray`` of positions or velocities on the command topic, and the
+gripper from the ``std_msgs/msg/Bool`` on ``pft/gripper`` (:mod:`pft.ros2.topics`). A ROS 2
+command that cannot be read (a joint missing, a wrong length) is counted as a rejected
+command. The facts say where commands come from (``command_source``). ``docs/ros2.md``.
 """
 
 from __future__ import annotations
@@ -50,6 +60,7 @@ from executor.state import Command, RobotState
 from learner.demonstration import Environment
 from pft import bus, codec
 from pft.errors import PftError
+from pft.ros2.topics import Ros2Settings
 from pft.sim import disturbance
 from pft.sim.plant import Plant, PlantConfig, PlantError
 
@@ -94,6 +105,7 @@ class SimSettings:
             most ``time_scale`` times faster than real time), instead of on the wall clock;
             the simulation then runs as fast as the controller allows, and waits for it (up
             to ``command_timeout`` of wall time, then the watchdog holds position).
+        ros2: speak ROS 2 (joint states out, the command in), or None for pft's keys only.
     """
 
     robot: str = "athlete"
@@ -106,6 +118,7 @@ class SimSettings:
     box_height: float = 0.0
     facts_period: float = 1.0
     lockstep: bool = False
+    ros2: Ros2Settings | None = None
 
     def __post_init__(self) -> None:
         for name in ("dt", "time_scale", "command_timeout", "facts_period"):
@@ -263,6 +276,12 @@ class SimulatedRobot:
         if self.holding:
             self.holding = False
 
+    def reject_command(self, source: str, reason: str) -> None:
+        """Count a command rejected before it reached :meth:`offer_command` (a ROS 2 one)."""
+        self.commands_rejected += 1
+        self.last_error = f"command rejected: {reason}"
+        self.rejections.rejected(source, self.last_error)
+
     def offer_push(self, payload: bytes) -> None:
         """Decode and apply a push now; a bad one is counted and reported."""
         try:
@@ -314,6 +333,7 @@ class SimulatedRobot:
             "pushes_applied": self.pushes_applied,
             "pushes_rejected": self.pushes_rejected,
             "watchdog_trips": self.watchdog_trips,
+            "command_source": "pft" if self.settings.ros2 is None else "ros2",
             "last_error": self.last_error,
             "tool_position": self.plant.tool_position().tolist(),
             "box_position": None
@@ -350,20 +370,20 @@ def run_sim(
     period = settings.dt / settings.time_scale
     queries: deque[zenoh.Query] = deque(maxlen=64)
     with bus.open_session(options) as session:
-        subs = [
-            session.declare_subscriber(keys.command, inbox.on_command),
-            session.declare_subscriber(keys.disturb, inbox.on_disturb),
-        ]
+        subs = [session.declare_subscriber(keys.disturb, inbox.on_disturb)]
+        if settings.ros2 is None:  # with ROS 2 the command comes from there instead
+            subs.append(session.declare_subscriber(keys.command, inbox.on_command))
         queryable = session.declare_queryable(keys.sim, queries.append)
         state_pub = bus.declare_stream_publisher(session, keys.state, codec.STATE_ENCODING)
         facts_pub = session.declare_publisher(keys.sim, encoding=zenoh.Encoding("application/json"))
         token = session.liveliness().declare_token(keys.alive("robot"))
+        ros = None if settings.ros2 is None else _SimRos2(session, sim, settings.ros2, inbox)
         log.info(
             "simulated %s (%s, from %s) publishing %s every %.3f s",
             sim.name,
             sim.configuration,
             getattr(sim.robot, "source", None) or settings.robot,
-            keys.state,
+            keys.state if ros is None else f"{keys.state} and {ros.state_topics}",
             settings.dt,
         )
         try:
@@ -374,12 +394,16 @@ def run_sim(
                 if settings.lockstep and steps > 0:
                     _await_answer(sim, inbox, sim.plant.time, settings, flag)
                 command, pushes = inbox.take()
+                if ros is not None:
+                    ros.take_rejections()
                 if command is not None:
                     sim.offer_command(command)
                 for push in pushes:
                     sim.offer_push(push)
                 state = sim.step()
                 state_pub.put(codec.encode_state(state))
+                if ros is not None:
+                    ros.publish_state(state)
                 steps += 1
                 now = time.monotonic()
                 sim.rejections.flush(now)
@@ -401,11 +425,118 @@ def run_sim(
             facts_pub.put(json.dumps(sim.facts()).encode())
             sim.rejections.flush(final=True)
         finally:
+            if ros is not None:
+                ros.close()
             token.undeclare()
             queryable.undeclare()
             for sub in subs:
                 sub.undeclare()
     return 0
+
+
+class _SimRos2:
+    """The simulated robot's ROS 2 side: joint states (+ odometry) out, the command in.
+
+    Subscriber callbacks (Zenoh's threads) turn a ROS 2 command into pft's command bytes and
+    hand them to the inbox like a ``pft/<robot>/command`` sample, so the loop, the lockstep
+    wait and the watchdog are the same for both; a command that cannot be converted is queued
+    as a rejection the loop counts (:meth:`take_rejections`).
+    """
+
+    def __init__(
+        self, session: zenoh.Session, sim: SimulatedRobot, ros2: Ros2Settings, inbox: _Inbox
+    ) -> None:
+        from pft.ros2 import messages, topics, wire
+
+        self._messages = messages
+        self.sim = sim
+        self.ros2 = ros2
+        self.inbox = inbox
+        self.names = tuple(sim.robot.limits.names)
+        self.floating = bool(sim.robot.floating_base)
+        self.base_frame = _base_frame(sim.robot)
+        self.node = wire.Ros2Node(session, "pft_sim", ros2.domain, ros2.namespace)
+        self.joint_pub = self.node.publisher(topics.JOINT_STATES, messages.JOINT_STATE)
+        self.odom_pub = (
+            self.node.publisher(topics.ODOM, messages.ODOMETRY) if self.floating else None
+        )
+        self.state_topics = self.joint_pub.fqn + (
+            f" and {self.odom_pub.fqn}" if self.odom_pub is not None else ""
+        )
+        self._gripper = False
+        self._q_now = np.array(sim.q0[sim.robot.joint_slice_q], dtype=float)
+        self._stamp_now = 0.0
+        self._rejections: deque[tuple[str, str]] = deque(maxlen=256)
+        self.command_sub = self.node.subscriber(
+            ros2.command_topic_name,
+            ros2.command_type,
+            self._on_command,
+            on_reject=lambda why: self._rejections.append((self.command_sub.fqn, why)),
+        )
+        self.gripper_sub = self.node.subscriber(
+            topics.GRIPPER,
+            messages.BOOL,
+            self._on_gripper,
+            on_reject=lambda why: self._rejections.append((self.gripper_sub.fqn, why)),
+        )
+        log.info(
+            "ROS 2 node %s (domain %d): commands from %s (%s), gripper from %s",
+            self.node.name,
+            ros2.domain,
+            self.command_sub.fqn,
+            ros2.command_type,
+            self.gripper_sub.fqn,
+        )
+
+    def _on_gripper(self, msg: Any, info: Any) -> None:
+        self._gripper = bool(msg.data)
+
+    def _on_command(self, msg: Any, info: Any) -> None:
+        m = self._messages
+        try:
+            if self.ros2.command == "trajectory":
+                command = m.command_from_trajectory(msg, self.names, self._gripper)
+            else:
+                kind = "position" if self.ros2.command == "position" else "velocity"
+                command = m.command_from_array(
+                    msg, kind, self._q_now, self.sim.settings.dt, self._stamp_now, self._gripper
+                )
+            data = codec.encode_command(command)
+        except (m.MessageError, codec.CodecError) as exc:
+            self._rejections.append((self.command_sub.fqn, str(exc)))
+            return
+        with self.inbox._lock:
+            self.inbox._command = data
+        self.inbox.command_arrived.set()
+
+    def take_rejections(self) -> None:
+        """Count, in the loop's thread, the ROS 2 commands the callbacks could not convert."""
+        while self._rejections:
+            source, reason = self._rejections.popleft()
+            self.sim.reject_command(source, reason)
+
+    def publish_state(self, state: RobotState) -> None:
+        """Publish a measured state as ``JointState`` (+ ``Odometry``)."""
+        m = self._messages
+        self._q_now = np.array(state.q[self.sim.robot.joint_slice_q], dtype=float)
+        self._stamp_now = state.stamp
+        self.joint_pub.publish(m.joint_state(state, self.names, self.floating))
+        if self.odom_pub is not None:
+            self.odom_pub.publish(m.odometry(state, "odom", self.base_frame))
+
+    def close(self) -> None:
+        """Undeclare the node, its publishers, subscribers and tokens."""
+        self.node.close()
+
+
+def _base_frame(robot: Any) -> str:
+    """The name of the floating base's body (the odometry's child frame); ``base_link`` else."""
+    if not robot.floating_base:
+        return "base_link"
+    for frame in robot.model.frames:
+        if int(frame.parentJoint) == 1 and str(frame.name) != "root_joint":
+            return str(frame.name)
+    return "base_link"
 
 
 def _await_answer(
