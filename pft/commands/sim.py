@@ -13,6 +13,7 @@ from typing import Any
 
 from pft import bus
 from pft.commands.robot_arg import load_robot
+from pft.recording.topics import add_record_argument, open_bus_recorder
 from pft.ros2.topics import add_ros2_arguments, ros2_from_args
 from pft.services.robot import SimSettings, run_sim, scene_settings
 
@@ -51,6 +52,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
     bus.add_bus_arguments(parser)
     add_ros2_arguments(parser, command=True)
+    add_record_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -74,4 +76,7 @@ def run(args: argparse.Namespace) -> int:
         settings = scene_settings(read_environment(args.environment), args.robot, **common)
     else:
         settings = SimSettings(robot=args.robot, **common)
-    return run_sim(bus.options_from_args(args), settings, robot=robot)
+    if args.record is None:
+        return run_sim(bus.options_from_args(args), settings, robot=robot)
+    with open_bus_recorder(args.record, robot, "sim", args.robot, args.dt) as recording:
+        return run_sim(bus.options_from_args(args), settings, robot=robot, recording=recording)

@@ -246,8 +246,9 @@ def open_bus_recorder(
     from pft.ros2.messages import TYPESTORE
 
     custom = {ROLE_KEY: role}
-    if robot_arg is not None:
-        custom[ROBOT_KEY] = robot_arg
+    if robot_arg is not None:  # a robot file by its absolute path: replayable from anywhere
+        absolute = robot_arg.endswith(".toml") and Path(robot_arg).exists()
+        custom[ROBOT_KEY] = str(Path(robot_arg).resolve()) if absolute else robot_arg
     if robot is not None:
         custom[NAME_KEY] = str(robot.name)
     recorder = Recorder(path, custom_data=custom, typestore=TYPESTORE)

@@ -349,6 +349,7 @@ def run_sim(
     stop: bus.StopFlag | None = None,
     max_steps: int | None = None,
     robot: Any = None,
+    recording: Any = None,
 ) -> int:
     """Run the simulated robot on the bus until stopped.
 
@@ -359,6 +360,9 @@ def run_sim(
         max_steps: stop after this many steps (None: run until stopped).
         robot: the loaded robot model (default: :func:`robot_models.load` of
             ``settings.robot``); its ``name`` is the key chunk.
+        recording: a :class:`pft.recording.topics.BusRecorder` that gets every state and
+            facts payload put and every command (the one taken each step) and push taken,
+            or None.
 
     Returns:
         Exit status 0.
@@ -396,12 +400,20 @@ def run_sim(
                 command, pushes = inbox.take()
                 if ros is not None:
                     ros.take_rejections()
+                if recording is not None:
+                    if command is not None:
+                        recording.command(command)
+                    for push in pushes:
+                        recording.disturb(push)
                 if command is not None:
                     sim.offer_command(command)
                 for push in pushes:
                     sim.offer_push(push)
                 state = sim.step()
-                state_pub.put(codec.encode_state(state))
+                state_bytes = codec.encode_state(state)
+                state_pub.put(state_bytes)
+                if recording is not None:
+                    recording.state(state_bytes)
                 if ros is not None:
                     ros.publish_state(state)
                 steps += 1
@@ -415,6 +427,8 @@ def run_sim(
                         query.drop()
                     if now >= next_facts:
                         facts_pub.put(data)
+                        if recording is not None:
+                            recording.sim(data)
                         next_facts = now + settings.facts_period
                 next_tick += period
                 delay = next_tick - time.monotonic()

@@ -1,0 +1,89 @@
+"""``--record`` on a real service: the file after SIGTERM (complete) and after SIGKILL (cut)."""
+
+import time
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap.stream_reader import StreamReader
+from rosbags.rosbag2 import Reader, ReaderError
+
+import robot_models
+from pft.recording.reader import open_bag
+from pft.ros2.messages import TYPESTORE
+
+
+def _joint_states(path):
+    """(log time, header stamp [s], names) of every /joint_states, read with rosbags."""
+    out = []
+    with Reader(path) as reader:
+        conns = [c for c in reader.connections if c.topic == "/joint_states"]
+        for _, t, raw in reader.messages(connections=conns):
+            msg = TYPESTORE.deserialize_cdr(raw, "sensor_msgs/msg/JointState")
+            out.append((t, msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec, list(msg.name)))
+    return out
+
+
+def test_sim_recording_closed_by_sigterm_reads_with_rosbags_and_mcap(system, tmp_path):
+    path = tmp_path / "sim.mcap"
+    panda = robot_models.load("panda")
+    system.start("sim", system.client("sim", "--robot", "panda", "--record", str(path)))
+    system.wait_alive(["robot"], timeout=30.0, robot="panda")
+    time.sleep(1.5)
+    system.stop_cleanly("sim", within=2.0)
+
+    states = _joint_states(path)
+    assert len(states) > 20
+    assert all(names == list(panda.limits.names) for _, _, names in states)
+    log_times = [t for t, _, _ in states]
+    assert log_times == sorted(log_times)
+    np.testing.assert_allclose(np.diff([s for _, s, _ in states]), 0.02, atol=1e-6)
+
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert reader.get_header().profile == "ros2"
+        counts = {
+            summary.channels[c].topic: n
+            for c, n in summary.statistics.channel_message_counts.items()
+        }
+        assert counts["/joint_states"] == len(states)
+        assert "/pft/sim" in counts
+        meta = [m for m in reader.iter_metadata() if m.name == "rosbag2"]
+        assert len(meta) == 1 and "version: 9" in meta[0].metadata["serialized_metadata"]
+    bag = open_bag(path)
+    assert not bag.truncated
+    assert bag.custom_data["pft_robot"] == "panda" and bag.custom_data["pft_role"] == "sim"
+    assert bag.custom_data["pft_dropped"] == "0"
+
+
+def test_sim_recording_after_sigkill_is_readable_up_to_its_last_chunk(system, tmp_path):
+    path = tmp_path / "killed.mcap"
+    system.start("sim", system.client("sim", "--robot", "panda", "--record", str(path)))
+    system.wait_alive(["robot"], timeout=30.0, robot="panda")
+    time.sleep(3.5)  # more than three flush periods: several chunks are on disk
+    system.kill("sim")
+
+    # rosbags needs the summary at the end of the file, which a killed writer never wrote
+    with pytest.raises(ReaderError), Reader(path) as reader:
+        list(reader.messages())
+
+    # the mcap library's streaming reader reads every record up to where the file stops
+    streamed = 0
+    with open(path, "rb") as f:
+        try:
+            for record in StreamReader(f, skip_magic=False, emit_chunks=False).records:
+                streamed += type(record).__name__ == "Message"
+        except Exception:
+            pass  # the file stops inside the chunk being written (or just after the last)
+    assert streamed > 0
+
+    bag = open_bag(path)
+    assert bag.truncated
+    states = list(bag.on("/joint_states"))
+    assert len(states) >= 40  # at least the first second's chunk (50 Hz)
+    assert len(bag.messages) == streamed
+    stamps = [bag.decode(m).header.stamp for m in states]
+    seconds = np.array([s.sec + 1e-9 * s.nanosec for s in stamps])
+    np.testing.assert_allclose(np.diff(seconds), 0.02, atol=1e-6)
+    assert seconds[0] == pytest.approx(0.02, abs=1e-6)
