@@ -245,3 +245,97 @@ def test_sim_and_executor_complete_a_tube_over_ros2_topics_only(system: Loopback
     assert "/joint_trajectory_controller/joint_trajectory" in sim_log
     # pft/ur5/state and pft/ur5/command garbage was never read
     assert "state payload" not in executor_log and "command payload" not in sim_log
+
+
+def test_position_commands_in_lockstep_complete_the_tube(system: LoopbackSystem) -> None:
+    """``--ros2-command position``: Float64MultiArray positions, the sim in lockstep."""
+    robot = robot_models.load("ur5")
+    kin = robot_models.Kinematics(robot)
+    kin.update(robot.configuration("ready"))
+    tool = np.asarray(kin.position("tool0"))
+    tube = line_tube(tool + np.array([0.0, 0.0, -0.02]), np.array([0.0, -0.05, 0.0]))
+    session = system.session
+    hash_ = "RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f"
+    arrays = Ros2Listener(
+        session,
+        f"0/forward_position_controller/commands/std_msgs::msg::dds_::Float64MultiArray_/{hash_}",
+        "std_msgs/msg/Float64MultiArray",
+    )
+    statuses = Samples(session, "pft/ur5/status")
+    flags = ("--robot", "ur5", "--ros2", "--ros2-command", "position")
+    system.start("sim", system.client("sim", *flags, "--lockstep", "--time-scale", "2"))
+    system.start("executor", system.client("executor", *flags))
+    system.wait_alive(["robot", "executor"], timeout=90.0, robot="ur5")
+    payload = tube_to_json(tube)
+    queryable = session.declare_queryable(
+        "pft/ur5/tube", lambda q: q.reply("pft/ur5/tube", payload)
+    )
+    session.put("pft/ur5/tube", payload)
+    try:
+
+        def done() -> bool:
+            return bool(statuses.items) and (
+                codec.decode_status(statuses.items[-1]).status.mode == "done"
+            )
+
+        system.wait_for(done, 60.0, "the executor reports done")
+    finally:
+        queryable.undeclare()
+    f = facts(session)
+    assert f["command_source"] == "ros2" and f["commands_applied"] > 50
+    assert f["commands_rejected"] == 0 and f["watchdog_trips"] == 0
+    arrays.wait(50, timeout=5.0)
+    assert all(len(a.data) == 6 for a in arrays.messages)
+    assert arrays.messages[-1].layout.dim[0].label == "position"
+    system.stop_cleanly("executor", within=2.0)
+    system.stop_cleanly("sim", within=2.0)
+
+
+def test_a_floating_base_sim_publishes_joint_states_and_odometry(system: LoopbackSystem) -> None:
+    """ATHLETE's simulated robot: its 36 joints on joint_states, its chassis on odom, in the
+    namespace and domain given; the same numbers as its pft/athlete/state."""
+    robot = robot_models.load("athlete")
+    session = system.session
+    js_hash = JOINT_STATE_HASH
+    odom_hash = "RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0"
+    joint_states = Ros2Listener(
+        session,
+        f"7/rover/joint_states/sensor_msgs::msg::dds_::JointState_/{js_hash}",
+        "sensor_msgs/msg/JointState",
+    )
+    odom = Ros2Listener(
+        session, f"7/rover/odom/nav_msgs::msg::dds_::Odometry_/{odom_hash}", "nav_msgs/msg/Odometry"
+    )
+    states = Samples(session, "pft/athlete/state")
+    argv = ("--ros2", "--ros-domain", "7", "--ros-namespace", "/rover")
+    system.start("sim", system.client("sim", "--robot", "athlete", *argv))
+    system.wait_alive(["robot"], timeout=60.0, robot="athlete")
+    joint_states.wait(5, timeout=30.0)
+    odom.wait(5, timeout=30.0)
+    states.wait(5, timeout=30.0)
+    js = joint_states.messages[-1]
+    assert list(js.name) == list(robot.limits.names)
+    od = next(o for o in reversed(odom.messages) if o.header.stamp == js.header.stamp)
+    pft_state = next(
+        s
+        for s in (codec.decode_state(b) for b in reversed(states.items))
+        if abs(s.stamp - (js.header.stamp.sec + 1e-9 * js.header.stamp.nanosec)) < 1e-9
+    )
+    np.testing.assert_allclose(js.position, pft_state.q[7:], atol=1e-12)
+    p, o = od.pose.pose.position, od.pose.pose.orientation
+    np.testing.assert_allclose([p.x, p.y, p.z, o.x, o.y, o.z, o.w], pft_state.q[:7], atol=1e-12)
+    assert od.header.frame_id == "odom" and od.child_frame_id != ""
+    live = tokens_in(session, 7)
+    assert any("/NN/%/%rover/pft_sim" in t for t in live), live
+    assert any(
+        "/MP/%/%rover/pft_sim/%rover%odom/nav_msgs::msg::dds_::Odometry_/" in t for t in live
+    ), live
+    system.stop_cleanly("sim", within=2.0)
+
+
+def tokens_in(session, domain: int) -> list[str]:
+    return [
+        str(r.ok.key_expr)
+        for r in session.liveliness().get(f"@ros2_lv/{domain}/**", timeout=2.0)
+        if r.ok is not None
+    ]
