@@ -10,6 +10,7 @@ import logging
 
 from pft import bus
 from pft.commands.robot_arg import load_robot
+from pft.recording.topics import add_record_argument, open_bus_recorder
 from pft.ros2.topics import add_ros2_arguments, ros2_from_args
 from pft.services.executor import DaemonSettings, run_daemon
 
@@ -29,6 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
     bus.add_bus_arguments(parser)
     add_ros2_arguments(parser, command=True)
+    add_record_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -47,4 +49,7 @@ def run(args: argparse.Namespace) -> int:
         max_state_age=args.max_state_age,
         ros2=ros2_from_args(args),
     )
-    return run_daemon(bus.options_from_args(args), settings, robot=robot)
+    if args.record is None:
+        return run_daemon(bus.options_from_args(args), settings, robot=robot)
+    with open_bus_recorder(args.record, robot, "executor", args.robot, args.dt) as recording:
+        return run_daemon(bus.options_from_args(args), settings, robot=robot, recording=recording)

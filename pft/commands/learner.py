@@ -8,6 +8,7 @@ from pathlib import Path
 
 from pft import bus
 from pft.commands.robot_arg import key_name
+from pft.recording.topics import add_record_argument, open_bus_recorder
 from pft.ros2.topics import add_ros2_arguments, ros2_from_args
 from pft.services.learner import LearnerSettings, run_learner
 
@@ -30,6 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
     bus.add_bus_arguments(parser)
     add_ros2_arguments(parser)
+    add_record_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -49,4 +51,7 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         ros2=ros2_from_args(args),
     )
-    return run_learner(bus.options_from_args(args), settings)
+    if args.record is None:
+        return run_learner(bus.options_from_args(args), settings)
+    with open_bus_recorder(args.record, None, "learner", args.robot) as recording:
+        return run_learner(bus.options_from_args(args), settings, recording=recording)

@@ -348,6 +348,9 @@ class DaemonCore:
         self.rejections = bus.RejectionLog(log)
         """The log lines of rejected payloads, at most one per key per second."""
         self._command_times: collections.deque[float] = collections.deque(maxlen=512)
+        self.recording: Any = None
+        """A :class:`pft.recording.topics.BusRecorder` of every tube and state offered and
+        every command and status sent, or None."""
         self.state_source = "pft" if settings.ros2 is None else "ros2"
         self.sent_status: tuple[Status, dict[str, Any]] | None = None
         """The status last encoded and its ``extra`` (for the ROS 2 diagnostics)."""
@@ -360,6 +363,8 @@ class DaemonCore:
         from learner.io.tube_file import tube_from_json
         from pft.tubes import tube_spec
 
+        if self.recording is not None:
+            self.recording.tube(payload)
         try:
             bus.check_payload_size("tube", len(payload))
             tube = tube_from_json(payload, source)
@@ -400,6 +405,8 @@ class DaemonCore:
 
     def offer_state(self, payload: bytes, arrival: float) -> RobotState | None:
         """Decode a state payload; returns it, or None (counted and reported) when malformed."""
+        if self.recording is not None:
+            self.recording.state(payload)
         try:
             bus.check_payload_size("state", len(payload))
             state = codec.decode_state(payload, nq=self.nq, nv=self.nv)
@@ -602,6 +609,7 @@ def run_daemon(
     stop: bus.StopFlag | None = None,
     factory: ControllerFactory | None = None,
     robot: Any = None,
+    recording: Any = None,
 ) -> int:
     """Run the executor daemon on the bus until stopped.
 
@@ -615,6 +623,8 @@ def run_daemon(
             controller without the solve to measure the bus alone.
         robot: the robot model (default: :func:`robot_models.load` of ``settings.robot``);
             its ``name`` is the key chunk.
+        recording: a :class:`pft.recording.topics.BusRecorder` (see
+            :attr:`DaemonCore.recording`), or None.
 
     Returns:
         Exit status 0.
@@ -628,6 +638,7 @@ def run_daemon(
         exec_config = ExecutorConfig(dt=settings.dt)
     model = robot if robot is not None else robot_models.load(settings.robot)
     core = DaemonCore(model, settings, factory, exec_config)
+    core.recording = recording
     keys = core.keys
     log.info(
         "executor for %s (from %s) on %s",
@@ -851,12 +862,16 @@ class _Outputs:
     def command(self, data: bytes) -> None:
         """Put a command on ``pft/<robot>/command`` (and as ROS 2 messages)."""
         self.command_pub.put(data)
+        if self.core.recording is not None:
+            self.core.recording.command(data)
         if self.ros is not None and self.core.last_command is not None:
             self.ros.publish_command(self.core.last_command)
 
     def status(self, data: bytes) -> None:
         """Put a status on ``pft/<robot>/status`` (and as ROS 2 diagnostics)."""
         self.status_pub.put(data)
+        if self.core.recording is not None:
+            self.core.recording.status(data)
         if self.ros is not None and self.core.sent_status is not None:
             self.ros.publish_status(*self.core.sent_status)
 

@@ -39,7 +39,7 @@ from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Final
+from typing import Any, Final
 
 import zenoh
 
@@ -292,7 +292,10 @@ def _serve_query(service: LearnerService, key: str, query: zenoh.Query) -> None:
 
 
 def run_learner(
-    options: bus.BusOptions, settings: LearnerSettings, stop: bus.StopFlag | None = None
+    options: bus.BusOptions,
+    settings: LearnerSettings,
+    stop: bus.StopFlag | None = None,
+    recording: Any = None,
 ) -> int:
     """Learn once, then serve tubes on the bus until stopped.
 
@@ -300,6 +303,8 @@ def run_learner(
         options: how to join the bus.
         settings: the service settings.
         stop: the stop flag (SIGTERM/SIGINT installed when None).
+        recording: a :class:`pft.recording.topics.BusRecorder` that gets every tube put
+            and every environment taken, or None.
 
     Returns:
         Exit status 0.
@@ -329,6 +334,8 @@ def run_learner(
         try:
             if first is not None:
                 publisher.put(first)
+                if recording is not None:
+                    recording.tube(first)
                 if markers is not None and service.tube is not None:
                     markers.publish(service.tube)
             else:
@@ -339,9 +346,13 @@ def run_learner(
                     token = session.liveliness().declare_token(keys.alive("learner"))
                 data = inbox.take_environment()
                 if data is not None:
+                    if recording is not None:
+                        recording.environment(data)
                     tube = service.on_environment(data)
                     if tube is not None:
                         publisher.put(tube)
+                        if recording is not None:
+                            recording.tube(tube)
                         if markers is not None and service.tube is not None:
                             markers.publish(service.tube)
                 while inbox.queries and not flag.is_set():

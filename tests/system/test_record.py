@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
+from processes import Samples
 from rosbags.rosbag2 import Reader, ReaderError
 
 import robot_models
@@ -87,3 +88,54 @@ def test_sim_recording_after_sigkill_is_readable_up_to_its_last_chunk(system, tm
     seconds = np.array([s.sec + 1e-9 * s.nanosec for s in stamps])
     np.testing.assert_allclose(np.diff(seconds), 0.02, atol=1e-6)
     assert seconds[0] == pytest.approx(0.02, abs=1e-6)
+
+
+def test_executor_recording_holds_its_inputs_and_outputs_for_any_reader(system, tmp_path):
+    """Decoded with rosbags from the definitions inside the file alone (an empty type store)."""
+    from pathlib import Path
+
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+    from test_multi_robot import line_tube, serve
+
+    path = tmp_path / "executor.mcap"
+    robot = robot_models.load("ur5")
+    kin = robot_models.Kinematics(robot)
+    kin.update(robot.configuration(robot.default_configuration))
+    tool = np.asarray(kin.position(robot.tool_frame))
+    commands = Samples(system.session, "pft/ur5/command")
+    system.start("sim", system.client("sim", "--robot", "ur5"))
+    system.start("executor", system.client("executor", "--robot", "ur5", "--record", str(path)))
+    system.wait_alive(["robot", "executor"], timeout=90.0, robot="ur5")
+    tube = line_tube("line", tool + np.array([0.0, 0.0, -0.03]), np.array([0.0, 0.08, 0.0]))
+    queryable = serve(system.session, "ur5", tube)
+    try:
+        commands.wait(50, timeout=60.0)
+    finally:
+        queryable.undeclare()
+    system.stop_cleanly("executor", within=2.0)
+
+    seen: dict[str, list] = {}
+    with AnyReader([Path(path)], default_typestore=get_typestore(Stores.EMPTY)) as reader:
+        for conn, _, raw in reader.messages():
+            seen.setdefault(conn.topic, []).append(reader.deserialize(raw, conn.msgtype))
+    assert {
+        "/joint_states",
+        "/joint_trajectory_controller/joint_trajectory",
+        "/pft/gripper",
+        "/diagnostics",
+        "/pft/status",
+        "/pft/tube",
+        "/pft/tube_markers",
+    } <= set(seen)
+    names = list(robot.limits.names)
+    assert all(list(m.name) == names for m in seen["/joint_states"])
+    trajectories = seen["/joint_trajectory_controller/joint_trajectory"]
+    assert len(trajectories) >= 50
+    assert all(list(m.joint_names) == names and len(m.points) == 1 for m in trajectories)
+    assert {m.status[0].hardware_id for m in seen["/diagnostics"]} == {"ur5"}
+    markers = seen["/pft/tube_markers"][0].markers
+    strip = [m for m in markers if m.ns == "pft/tube/mean"]
+    assert len(strip) == 1 and len(strip[0].points) == tube.n_steps
+    np.testing.assert_allclose([[p.x, p.y, p.z] for p in strip[0].points], tube.mean, atol=1e-12)
+    assert '"schema"' in seen["/pft/tube"][0].data
