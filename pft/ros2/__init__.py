@@ -4,7 +4,8 @@
   ``decode``, and the converters between pft's values and ROS 2 messages;
 - :mod:`pft.ros2.wire`: rmw_zenoh's key expressions, liveliness tokens, attachments, QoS
   strings and GIDs, with :class:`pft.ros2.wire.Ros2Publisher` and
-  :class:`pft.ros2.wire.Ros2Subscriber` over a Zenoh session.
+  :class:`pft.ros2.wire.Ros2Subscriber` over a Zenoh session;
+- :mod:`pft.ros2.topics`: the topics pft's services use and the ``--ros2`` flags.
 
 ``docs/ros2.md`` says which topics each service sends and reads.
 """

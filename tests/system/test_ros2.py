@@ -339,3 +339,86 @@ def tokens_in(session, domain: int) -> list[str]:
         for r in session.liveliness().get(f"@ros2_lv/{domain}/**", timeout=2.0)
         if r.ok is not None
     ]
+
+
+def test_the_learner_latches_its_tube_as_markers_for_late_joiners(
+    system: LoopbackSystem, tmp_path
+) -> None:
+    """``pft learner --ros2``: the tube's MarkerArray on pft/tube_markers reaches a subscriber
+    that joins after it was published (transient local, as rmw_zenoh's advanced subscriber
+    asks for it), and a new environment replaces it."""
+    import zenoh.ext
+
+    from learner.io.environment_file import environment_to_json, write_environment
+    from learner.io.tube_file import tube_from_json
+    from pft.sim import box_task
+
+    box_task.write_set(tmp_path / "demos", 5, seed=1)
+    rng = np.random.default_rng(5)
+    first, second = box_task.random_environment(rng), box_task.random_environment(rng)
+    write_environment(tmp_path / "env.json", first)
+    session = system.session
+    tubes = Samples(session, "pft/athlete/tube")
+    argv = ("--demos", str(tmp_path / "demos"), "--no-progress", "--ros2")
+    system.start(
+        "learner", system.client("learner", *argv, "--environment", str(tmp_path / "env.json"))
+    )
+    system.wait_alive(["learner"], timeout=60.0)
+    tube = tube_from_json(tubes.wait(1, timeout=30.0)[0], "published")
+    time.sleep(0.5)
+
+    # a late joiner, written with Zenoh's advanced subscriber and rosbags only
+    store = get_typestore(Stores.ROS2_JAZZY)
+    key = (
+        "0/pft/tube_markers/visualization_msgs::msg::dds_::MarkerArray_/"
+        "RIHS01_86cb8800b6fb05b5eff1abd7a56f62a5641d3ae9a1c29e78e67e704f1d067dcf"
+    )
+    arrays: list = []
+    lock = threading.Lock()
+
+    def on_sample(sample) -> None:
+        msg = store.deserialize_cdr(sample.payload.to_bytes(), "visualization_msgs/msg/MarkerArray")
+        with lock:
+            arrays.append(msg)
+
+    sub = zenoh.ext.declare_advanced_subscriber(
+        session,
+        key,
+        on_sample,
+        history=zenoh.ext.HistoryConfig(detect_late_publishers=True, max_samples=1),
+    )
+    try:
+        deadline = time.monotonic() + 10.0
+        while not arrays and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert arrays, "no markers for a late joiner"
+        markers = arrays[0].markers
+        mean = next(mk for mk in markers if mk.ns == "pft/tube/mean")
+        assert mean.type == 4 and len(mean.points) == tube.n_steps
+        np.testing.assert_allclose([[p.x, p.y, p.z] for p in mean.points], tube.mean, atol=1e-12)
+        ellipsoids = [mk for mk in markers if mk.ns == "pft/tube/ellipsoids"]
+        assert len(ellipsoids) == len(range(0, tube.n_steps, 5)) + ((tube.n_steps - 1) % 5 != 0)
+        names = {mk.text for mk in markers if mk.ns == "pft/environment"}
+        assert names == set(tube.environment.positions)
+        assert all(mk.header.frame_id == tube.frame for mk in markers[1:])
+
+        # a new environment: a new tube, and its markers follow
+        session.put("pft/athlete/environment", environment_to_json(second))
+        second_tube = tube_from_json(tubes.wait(2, timeout=30.0)[1], "published")
+        deadline = time.monotonic() + 10.0
+        while len(arrays) < 2 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert len(arrays) == 2
+        mean2 = next(mk for mk in arrays[1].markers if mk.ns == "pft/tube/mean")
+        np.testing.assert_allclose(
+            [[p.x, p.y, p.z] for p in mean2.points], second_tube.mean, atol=1e-12
+        )
+    finally:
+        sub.undeclare()
+    live = tokens(session)
+    assert any(
+        "/MP/%/%/pft_learner/%pft%tube_markers/visualization_msgs::msg::dds_::MarkerArray_/" in t
+        and t.endswith("/:1:,1:,:,:,,")
+        for t in live
+    ), live
+    system.stop_cleanly("learner", within=2.0)
