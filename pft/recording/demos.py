@@ -663,3 +663,28 @@ def spec_from_args(args: Any) -> tuple[DemoSpec, Any]:
     if (needs_robot or (spec.contact is not None and spec.contact.pft)) and robot is None:
         raise TakeError("--robot", "the 'pft' sources need the robot (--robot NAME_OR_FILE)")
     return spec, robot
+
+
+def carry_into(old: TakeBuilder, new: TakeBuilder, t: float) -> None:
+    """Start ``new`` with what ``old`` knows at ``t`` [s].
+
+    The tf tree, each point's newest sample and the newest contact, restamped ``t``: a static
+    object, a latched transform, a gripper that does not move are not sent again when a take
+    begins.
+    """
+    new._tf = dict(old._tf)
+    new.frames_seen = set(old.frames_seen)
+    for name, s in old._series.items():
+        if s.t and name in new._series:
+            new._series[name].add(t, s.p[-1], s.q[-1], s.frame or "", name)
+            new._seen(t)
+    if old._contact:
+        new.contact(t, bool(old._contact[-1]))
+
+
+def trim(builder: TakeBuilder) -> None:
+    """Keep only the newest sample of each series and the newest contact (between takes)."""
+    for s in builder._series.values():
+        del s.t[:-1], s.p[:-1], s.q[:-1]
+    del builder._contact_t[:-1], builder._contact[:-1]
+    builder.first = builder.last
