@@ -39,7 +39,12 @@ left its limits, the box ended on the platform, and every process stopped cleanl
 
 With ``external=True`` the demo starts nothing: it joins an existing bus (``options``), watches
 the processes someone else started, pushes, reports, and leaves them running; this is how the
-test across network namespaces drives three hosts.
+test across network namespaces drives three hosts. It runs until the task ends (``pft demo
+--external`` has no time limit unless ``--timeout`` gives one: a system started by hand runs in
+real time, and its box-to-platform task alone takes about a minute); a demo that joins after
+the push's moment ends with the task, without a push.
+
+With ``view_port`` the demo also starts the live web view (``pft view``) as a fourth process.
 """
 
 from __future__ import annotations
@@ -110,6 +115,7 @@ def run_demo(
     settings: DemoSettings,
     options: bus.BusOptions | None = None,
     recording: Path | bool | None = True,
+    view_port: int | None = None,
 ) -> dict[str, Any]:
     """Run the demo and write its report and figures to ``settings.out``.
 
@@ -119,6 +125,8 @@ def run_demo(
             (the demo makes its own router on loopback).
         recording: where to record the run: True for ``OUT/run.mcap`` (:data:`RECORDING`),
             a path, or False/None for no recording.
+        view_port: start the live web view (``pft view``) with the system, serving on this
+            port of 127.0.0.1 (0: any free one); None: no view. Not with ``settings.external``.
 
     Returns:
         The report (also written to ``OUT/report.json``); ``report["success"]`` says whether
@@ -138,6 +146,11 @@ def run_demo(
         if options is None:
             raise DemoError("an external demo needs the bus options of the running system")
         external = options
+        if view_port is not None:
+            raise DemoError(
+                "--view starts the view with the demo's own system; with --external run "
+                "`pft view` with the same Zenoh flags"
+            )
     record = Recording()
     if recording is True:
         recording_path: Path | None = out / RECORDING
@@ -148,7 +161,9 @@ def run_demo(
     with _sigterm_interrupts():
         recorder = None if recording_path is None else _open_recording(recording_path, settings)
         try:
-            return _run(settings, external, keys, record, push, progress, recorder, wall0)
+            return _run(
+                settings, external, keys, record, push, progress, recorder, wall0, view_port
+            )
         finally:
             if recorder is not None:
                 recorder.close()
@@ -163,6 +178,7 @@ def _run(
     progress: _Progress,
     recorder: Any,
     wall0: float,
+    view_port: int | None = None,
 ) -> dict[str, Any]:
     """:func:`run_demo` once its settings are checked and its recording is open."""
     from learner.io.environment_file import write_environment
@@ -192,6 +208,8 @@ def _run(
                 print("demo: watching", flush=True)
             else:
                 _start(system, settings, out / "demos", env_path)
+                if view_port is not None:
+                    _start_view(system, settings, view_port)
             try:
                 progress.show(0, "waiting for learner, robot, executor")
                 missing = _wait_alive(session, settings, keys.robot, system, wall0)
@@ -320,6 +338,20 @@ def _start(system: LoopbackSystem, settings: DemoSettings, demos: Path, env_path
     system.start("executor", system.client("executor", "--dt", str(settings.dt), *robot))
 
 
+def _start_view(system: LoopbackSystem, settings: DemoSettings, port: int) -> None:
+    """Start ``pft view`` as a client of ``system`` and print its address once it serves."""
+    robot = ("--robot", _robot_arg(settings.robot))
+    system.start("view", system.client("view", "--port", str(port), *robot))
+    deadline = time.monotonic() + 30.0
+    while time.monotonic() < deadline and system.running("view"):
+        for line in system.output("view").splitlines():
+            if line.startswith("pft view: http"):
+                print(f"view: {line.split()[2]}", flush=True)
+                return
+        time.sleep(0.1)
+    print(f"view: not serving yet; see {settings.out / 'logs' / 'view.log'}", flush=True)
+
+
 def _wait_alive(
     session: zenoh.Session,
     settings: DemoSettings,
@@ -395,7 +427,13 @@ def _watch(
                     push.left_tube = push.left_tube or not s.inside
                     if push.left_tube and s.inside:
                         push.back_inside = s.stamp
-            if s.mode == "done" and not s.gripper_closed and push.ended is not None:
+            # the task ended: done with the gripper open, unless a push is still going on (a
+            # demo that joined a running system after push_at ends without one)
+            if (
+                s.mode == "done"
+                and not s.gripper_closed
+                and (push.ended is not None or push.started is None)
+            ):
                 progress.show(100.0, "done")
                 return True, False
     finally:

@@ -37,7 +37,8 @@ class DemoSettings:
         max_push_time: longest the push lasts [s] of simulated time.
         recover_within: the push counts as recovered when the tool is back inside the tube
             within this long after the push ended [s] of simulated time.
-        timeout: wall-clock limit of the run, start-up included [s].
+        timeout: wall-clock limit of the run, start-up included [s]; ``math.inf``: none, the
+            run ends with the task (``pft demo --external`` without ``--timeout``).
         startup_timeout: wall-clock limit for every process to declare its liveliness [s].
         progress: show a progress bar on stderr.
         external: start nothing; join the bus of ``run_demo``'s options instead.
@@ -75,5 +76,6 @@ class DemoSettings:
             "startup_timeout",
         ):
             value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
+            no_limit = name == "timeout" and value == math.inf  # run until the task ends
+            if not ((math.isfinite(value) or no_limit) and value > 0):
                 raise DemoError(f"{name} must be a positive number, got {value}")

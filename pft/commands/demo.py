@@ -6,6 +6,7 @@ See :mod:`pft.demo`.
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 from pft import bus
@@ -31,7 +32,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="tube progress in [0, 1] at which the push starts",
     )
     parser.add_argument(
-        "--timeout", type=float, default=DemoSettings.timeout, help="wall-clock limit [s]"
+        "--timeout",
+        type=float,
+        default=None,
+        help=f"wall-clock limit [s] (default {DemoSettings.timeout:g}; with --external none: "
+        "until the task ends)",
+    )
+    parser.add_argument(
+        "--view",
+        action="store_true",
+        help="start the live web view (pft view) with the system, on http://127.0.0.1:PORT",
+    )
+    parser.add_argument(
+        "--view-port",
+        type=int,
+        default=8080,
+        metavar="PORT",
+        help="the web view's port with --view (default 8080)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument(
@@ -49,6 +66,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     bus.add_bus_arguments(parser)
 
 
+def _timeout(given: float | None, external: bool) -> float:
+    """The wall-clock limit [s]: the one given, else 58 s, or none (inf) with ``--external``."""
+    if given is not None:
+        return float(given)
+    return math.inf if external else DemoSettings.timeout
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the demo; exit status 0 only when the task succeeded."""
     load_robot(args.robot)  # a wrong robot file: one line and status 2 before anything starts
@@ -58,12 +82,17 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         time_scale=args.time_scale,
         push_at=args.push_at,
-        timeout=args.timeout,
+        timeout=_timeout(args.timeout, args.external),
         progress=not args.no_progress,
         external=args.external,
     )
     recording = False if args.no_record else (args.record or True)
-    report = run_demo(settings, bus.options_from_args(args) if args.external else None, recording)
+    report = run_demo(
+        settings,
+        bus.options_from_args(args) if args.external else None,
+        recording,
+        view_port=args.view_port if args.view else None,
+    )
     for line in summary_lines(report):
         print(line)
     print(f"report and figures: {settings.out}/")
