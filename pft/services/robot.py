@@ -175,7 +175,10 @@ class _Inbox:
         self.command_arrived = threading.Event()
 
     def on_command(self, sample: zenoh.Sample) -> None:
-        data = sample.payload.to_bytes()
+        self.put_command(sample.payload.to_bytes())
+
+    def put_command(self, data: bytes) -> None:
+        """Store command bytes as the newest (a ROS 2 command converted to pft's bytes too)."""
         with self._lock:
             self._command = data
         self.command_arrived.set()
@@ -519,9 +522,7 @@ class _SimRos2:
         except (m.MessageError, codec.CodecError) as exc:
             self._rejections.append((self.command_sub.fqn, str(exc)))
             return
-        with self.inbox._lock:
-            self.inbox._command = data
-        self.inbox.command_arrived.set()
+        self.inbox.put_command(data)
 
     def take_rejections(self) -> None:
         """Count, in the loop's thread, the ROS 2 commands the callbacks could not convert."""
