@@ -139,3 +139,30 @@ def test_executor_recording_holds_its_inputs_and_outputs_for_any_reader(system, 
     assert len(strip) == 1 and len(strip[0].points) == tube.n_steps
     np.testing.assert_allclose([[p.x, p.y, p.z] for p in strip[0].points], tube.mean, atol=1e-12)
     assert '"schema"' in seen["/pft/tube"][0].data
+
+
+def test_learner_recording_holds_the_tube_it_put(system, tmp_path):
+    from learner.io.environment_file import write_environment
+    from learner.io.tube_file import tube_from_json
+    from pft.sim import box_task
+
+    box_task.write_set(tmp_path / "demos", 5, 3, "athlete")
+    env = box_task.random_environment(np.random.default_rng([3, 17]), "athlete")
+    write_environment(tmp_path / "env.json", env)
+    path = tmp_path / "learner.mcap"
+    system.start(
+        "learner",
+        system.client(
+            "learner", "--demos", str(tmp_path / "demos"), "--environment",
+            str(tmp_path / "env.json"), "--no-progress", "--record", str(path),
+        ),
+    )  # fmt: skip
+    system.wait_alive(["learner"], timeout=90.0)
+    system.stop_cleanly("learner", within=2.0)
+    bag = open_bag(path)
+    assert not bag.truncated and bag.custom_data["pft_role"] == "learner"
+    (tube_msg,) = [bag.decode(m) for m in bag.on("/pft/tube")]
+    tube = tube_from_json(tube_msg.data.encode())
+    (markers,) = [bag.decode(m).markers for m in bag.on("/pft/tube_markers")]
+    (strip,) = [m for m in markers if m.ns == "pft/tube/mean"]
+    assert len(strip.points) == tube.n_steps
