@@ -40,8 +40,7 @@ RECEIVERS = {
 """Who listens on each key, for the message when nobody does."""
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add the send command's subcommands and the shared Zenoh flags."""
+def _common(parser: argparse.ArgumentParser) -> None:
     bus.add_bus_arguments(parser)
     parser.add_argument(
         "--wait",
@@ -49,26 +48,50 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=3.0,
         help="wait this long for a receiver to subscribe before giving up [s] (default 3)",
     )
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the send command's subcommands and the shared Zenoh flags.
+
+    The Zenoh flags and ``--wait`` may stand before or after ``WHAT ...`` (a flag after it
+    wins).
+    """
+    _common(parser)
+    after = argparse.ArgumentParser(add_help=False)
+    _common(after)
+    for action in after._actions:  # given after WHAT: must not reset what came before it
+        action.default = argparse.SUPPRESS
+    parents = [after]
     what = parser.add_subparsers(dest="what", metavar="WHAT", required=True)
-    tube = what.add_parser("tube", help="a tube file (JSON pft.tube/1) for the executor")
+    tube = what.add_parser(
+        "tube", help="a tube file (JSON pft.tube/1) for the executor", parents=parents
+    )
     tube.add_argument("file", type=Path, metavar="TUBE.json")
-    env = what.add_parser("environment", help="an environment file (JSON) for the learner")
+    env = what.add_parser(
+        "environment", help="an environment file (JSON) for the learner", parents=parents
+    )
     env.add_argument("file", type=Path, metavar="ENV.json")
     push = what.add_parser("push", help="a push for the simulated robot")
     kinds = push.add_subparsers(dest="kind", metavar="KIND", required=True)
-    impulse = kinds.add_parser("joint_impulse", help="a velocity impulse on chosen joints")
+    impulse = kinds.add_parser(
+        "joint_impulse", help="a velocity impulse on chosen joints", parents=parents
+    )
     impulse.add_argument("--joints", nargs="+", required=True, metavar="JOINT")
     impulse.add_argument(
         "--delta-v", nargs="+", type=float, required=True, metavar="RAD_S",
         help="velocity jump of each joint [rad/s]",
     )  # fmt: skip
-    force = kinds.add_parser("tool_force", help="a force on the tool frame, for a while")
+    force = kinds.add_parser(
+        "tool_force", help="a force on the tool frame, for a while", parents=parents
+    )
     force.add_argument(
         "--force", nargs=3, type=float, required=True, metavar=("FX", "FY", "FZ"),
         help="force in world axes [N]",
     )  # fmt: skip
     force.add_argument("--duration", type=float, required=True, help="how long [s]")
-    chassis = kinds.add_parser("chassis_push", help="a velocity imposed on the chassis")
+    chassis = kinds.add_parser(
+        "chassis_push", help="a velocity imposed on the chassis", parents=parents
+    )
     chassis.add_argument(
         "--linear", nargs=3, type=float, required=True, metavar=("VX", "VY", "VZ"),
         help="chassis velocity in world axes [m/s]",
@@ -78,8 +101,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="chassis angular velocity in world axes [rad/s] (default 0 0 0)",
     )  # fmt: skip
     chassis.add_argument("--duration", type=float, required=True, help="how long [s]")
-    what.add_parser("pause", help="pause the executor (it brakes and holds)")
-    what.add_parser("resume", help="resume the executor from the measured state")
+    what.add_parser("pause", help="pause the executor (it brakes and holds)", parents=parents)
+    what.add_parser("resume", help="resume the executor from the measured state", parents=parents)
 
 
 def _push_payload(args: argparse.Namespace) -> bytes:
