@@ -49,7 +49,7 @@ from executor.state import Status
 from pft.errors import PftError
 from pft.sim.disturbance import ChassisPush, Disturbance, JointImpulse, ToolForce, to_dict
 from pft.sim.plant import Plant, PlantConfig
-from robot_models import FloatArray
+from robot_models import FloatArray, Robot
 
 BoolArray = NDArray[np.bool_]
 
@@ -84,6 +84,10 @@ TARGETS: Final[dict[str, float]] = {
 of :func:`summarize` by :func:`check_targets`: ``recovered_within_2s`` and ``box_on_platform``
 are the least fractions of trials, ``max_limit_excess`` [rad], ``max_wheel_drift`` [m] and
 ``unhandled_failures`` (a count) the most allowed."""
+
+PUSH_STOP_TIME: Final = 0.5
+"""A push sets no joint moving faster than its acceleration limit can stop it within this
+[s] (:func:`push_speeds`)."""
 
 SIMULATION_DEADLINE_MS = 1000.0
 """The executor's tick deadline in the harness [ms] (it runs in simulated time, see
@@ -369,7 +373,8 @@ class _Pusher:
     Every push has a random direction (3D for a tool force, horizontal for a chassis push). A
     joint impulse pushes one to three random tool-limb joints (all of them in the ``large``
     class, or the other joints would hold the tool), each in the sense that moves the tool
-    along the direction, at ``strength`` times its velocity limit.
+    along the direction, at ``strength`` times its push speed (:func:`push_speeds`); a tool
+    force and a chassis push are sized by the push speeds too.
 
     A slice leaves out a joint that its impulse would carry past a position limit before the
     servo could stop it (:func:`impulse_overruns`): on a real robot that joint meets its hard
@@ -400,7 +405,7 @@ class _Pusher:
 
     def slice(self, plant: Plant) -> Disturbance:
         cfg = self.ctx.config
-        v_max = np.asarray(self.ctx.robot.limits.v_max)
+        v_max = push_speeds(self.ctx.robot)
         if self.kind == "joint_impulse":
             names = list(self.ctx.robot.limits.names)
             idx = [names.index(j) for j in self.joints]
@@ -420,6 +425,19 @@ class _Pusher:
         return ChassisPush(
             linear=(float(v[0]), float(v[1]), 0.0), angular=(0.0, 0.0, 0.0), duration=cfg.push_slice
         )
+
+
+def push_speeds(robot: Robot) -> FloatArray:
+    """The joint speeds a push is sized by: ``min(v_max, a_max * PUSH_STOP_TIME)`` [rad/s], (n,).
+
+    A push sets a joint moving at most as fast as its acceleration limit can stop it within
+    :data:`PUSH_STOP_TIME`: ATHLETE's and the Panda's velocity limits (every joint's
+    ``v_max / a_max`` is at most 0.5 s), less for joints whose velocity limit is high for
+    their acceleration (a UR's 3.15 rad/s at 5 rad/s^2; why: ``docs/recovery.md``).
+    """
+    lim = robot.limits
+    out: FloatArray = np.minimum(np.asarray(lim.v_max), PUSH_STOP_TIME * np.asarray(lim.a_max))
+    return out
 
 
 def impulse_overruns(plant: Plant, joints: Sequence[int], delta_v: FloatArray) -> BoolArray:

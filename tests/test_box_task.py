@@ -111,12 +111,12 @@ def test_athletes_derived_scene_is_its_tuned_scene():
 def test_the_panda_gets_the_same_task_scaled_to_its_reach():
     scene = box_task.scene_for("panda")
     athlete = box_task.scene_for("athlete")
-    # the panda's tool reaches 0.947 m from joint 1 (its links add up to 1.09 m)
-    assert scene.reach == pytest.approx(0.947) and scene.chain_length == pytest.approx(1.09)
+    # the panda's tool reaches 0.945 m from joint 1 (its links add up to 1.09 m)
+    assert scene.reach == pytest.approx(0.945) and scene.chain_length == pytest.approx(1.09)
     k = scene.reach / athlete.reach
     for name in ("box_height", "box_half_size", "platform_height", "clearance", "place_sigma"):
         assert getattr(scene, name) == pytest.approx(k * getattr(athlete, name), rel=5e-3)
-    assert scene.radial == pytest.approx((0.286, 0.651))
+    assert scene.radial == pytest.approx((0.286, 0.649))
     assert scene.box_height == pytest.approx(0.156)
     # ATHLETE's joints (0.3 rad/s) limit its operator to 0.07 m/s; the panda's do not, and
     # its operator moves 6.3 % of the reach per second
@@ -136,7 +136,8 @@ def test_every_robot_gets_a_scene_whose_nominal_path_it_reaches(robot):
     model = load(robot)
     assert scene.configuration == model.default_configuration
     assert 0.0 < scene.reach <= scene.chain_length + 1e-9
-    assert scene.support_height >= scene.ground
+    if model.floating_base:  # a support stands on the ground; an arm's may be below its base
+        assert scene.support_height >= scene.ground
     rng = np.random.default_rng(42)
     envs = [box_task.random_environment(rng, robot) for _ in range(3)]
     check_placement(robot, envs)
@@ -149,6 +150,19 @@ def test_every_robot_gets_a_scene_whose_nominal_path_it_reaches(robot):
             assert result.converged, (robot, env.positions, point, result.error)
             assert not model.limits.violations(result.q[model.joint_slice_q], tol=1e-9)
         assert box_task.in_reach(env, robot)
+
+
+def test_a_support_lifts_the_task_where_the_ground_is_out_of_reach():
+    """The B1's Z1 arm cannot point its upper arm below the horizontal: nothing near the ground
+    in front of the feet is within reach, so the box and platform stand on a support, and a
+    box dropped off the platform lands on it (the plant's ground)."""
+    scene = box_task.scene_for("b1_z1")
+    assert scene.ground == pytest.approx(0.0, abs=1e-6)  # feet on z = 0
+    assert scene.support_height > 0.3
+    env = box_task.random_environment(np.random.default_rng(1), "b1_z1")
+    assert env.positions["box"][2] == pytest.approx(scene.support_height + scene.box_height)
+    assert box_task.scene_for("athlete").support_height == 0.0
+    assert box_task.scene_for("panda").support_height == 0.0
 
 
 def test_scenes_are_within_reach_of_limb_1(scenes):

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
+import robot_models
 from pft import recovery as harness
 from pft.cli import main
 from pft.sim.disturbance import ChassisPush, JointImpulse, ToolForce
@@ -163,6 +164,17 @@ def test_push_slices_are_sized_to_the_velocity_limits():
     assert np.all(np.abs(legs[:6]) < 1e-12)  # limb 1 is carried along, not moved
 
 
+def test_pushes_set_no_joint_faster_than_it_can_stop_in_half_a_second():
+    """ATHLETE's and the Panda's pushes are sized by their velocity limits; a UR's 3.15 rad/s
+    joints (at 5 rad/s^2) by 2.5 rad/s, what they can brake from in 0.5 s."""
+    for name in ("athlete", "panda"):
+        robot = robot_models.load(name)
+        assert np.array_equal(harness.push_speeds(robot), robot.limits.v_max)
+    ur5 = robot_models.load("ur5")
+    assert np.max(ur5.limits.v_max) > 3.0
+    assert harness.push_speeds(ur5) == pytest.approx(np.full(6, 2.5))
+
+
 def test_an_impulse_never_drives_a_joint_into_its_limit():
     """panda_joint6 (a_max 20 rad/s^2, servo lag 0.05 s) at rest, pushed at 1.5 rad/s.
 
@@ -181,55 +193,89 @@ def test_an_impulse_never_drives_a_joint_into_its_limit():
         assert harness.impulse_overruns(plant, [j], np.array([dv])).tolist() == [overrun]
 
 
-def test_short_recovery_run_from_the_command_line(tmp_path, capsys):
+SHORT_SEED = 22
+"""Seed of the short harness: its first trials push in every class and kind (arms: a medium
+and a large tool force, none, a small joint impulse; floating bases: a medium chassis push,
+a large tool force)."""
+
+
+def short_trials(robot):
+    """Trials of the short harness: 3 on an arm, 2 on a robot with more than 12 joints (a
+    trial of the 36-joint ATHLETE takes about 10 s on one core, of an 18-joint legged
+    manipulator about 6 s, of an arm about 3 s)."""
+    return 3 if robot.n_joints <= 12 else 2
+
+
+def run_short_harness(robot_arg, tmp_path, capsys):
+    robot = robot_models.load(robot_arg)
+    n = short_trials(robot)
     out = tmp_path / "recovery.json"
-    code = main(
-        [
-            "recovery",
-            "--robot",
-            "athlete",
-            "--trials",
-            "2",
-            "--seed",
-            "1",
-            "--classes",
-            "large",
-            "--json",
-            str(out),
-            "--no-progress",
-        ]
-    )
-    assert code == 0
-    printed = capsys.readouterr().out
-    assert "pft recovery: athlete, 2 trials, seed 1" in printed
-    assert "large" in printed
-    report = json.loads(out.read_text())
-    trials = report["trials"]
-    assert len(trials) == 2
-    for t in trials:
-        assert t["size"] == "large"
-        assert t["exception"] is None
-        assert t["peak_mahalanobis"] >= harness.SIZE_CLASSES["large"][0]
-        assert t["reached_target"]
-        assert t["recovered"] and t["recovery_time"] <= 2.0
-        assert t["max_limit_excess"] <= 1e-6
-        assert t["max_wheel_drift"] <= 0.005
-        assert t["undisturbed_outside"] == 0
-        assert t["box_placed"]
-    assert report["summary"]["all"]["recovered_within_2s"] == 1.0
-
-
-def test_the_same_harness_runs_the_panda_arm(tmp_path, capsys):
-    out = tmp_path / "panda.json"
-    args = ["recovery", "--robot", "panda", "--trials", "1", "--classes", "large"]
+    args = ["recovery", "--robot", str(robot_arg), "--trials", str(n), "--seed", str(SHORT_SEED)]
     code = main([*args, "--json", str(out), "--no-progress", "--check"])
+    printed = capsys.readouterr().out
+    assert f"pft recovery: {robot.name}, {n} trials, seed {SHORT_SEED}" in printed
     report = json.loads(out.read_text())
-    (trial,) = report["trials"]
-    assert trial["kind"] in ("joint_impulse", "tool_force")  # no chassis on an arm
-    assert trial["peak_mahalanobis"] >= harness.SIZE_CLASSES["large"][0]
-    assert trial["recovered"] and trial["recovery_time"] <= 2.0
-    assert trial["max_limit_excess"] <= 1e-6
-    assert trial["max_wheel_drift"] == 0.0
-    assert trial["box_placed"]
-    assert code == (0 if all(report["targets_met"].values()) else 1)
-    assert "pft recovery: panda, 1 trials" in capsys.readouterr().out
+    assert report["scene"]["configuration"] == robot.default_configuration
+    trials = report["trials"]
+    assert len(trials) == n
+    for t in trials:
+        assert t["exception"] is None, t
+        assert t["undisturbed_outside"] == 0, t
+        assert t["max_limit_excess"] <= 1e-6, t
+        assert t["max_wheel_drift"] <= 0.005, t
+        assert t["box_placed"], t
+        if t["kind"] is not None:
+            assert t["reached_target"], t
+            assert t["recovered"] and t["recovery_time"] <= 2.0, t
+    if not robot.stance_frames:
+        assert all(t["kind"] != "chassis_push" for t in trials)
+        assert all(t["max_wheel_drift"] == 0.0 for t in trials)
+    assert report["targets_met"] == dict.fromkeys(report["targets_met"], True)
+    assert code == 0
+    return report
+
+
+@pytest.mark.parametrize("robot", robot_models.available())
+def test_a_short_harness_meets_every_target_on_each_shipped_robot(robot, tmp_path, capsys):
+    report = run_short_harness(robot, tmp_path, capsys)
+    kinds = {t["kind"] for t in report["trials"]}
+    if robot_models.load(robot).stance_frames:
+        assert "chassis_push" in kinds  # a floating base is pushed on its chassis too
+
+
+def test_a_robot_file_written_outside_the_project_meets_every_target(tmp_path, capsys):
+    """Baxter's right arm (example-robot-data ships it; this project does not), its head,
+    left arm and fingers locked, in a robot file of the documented format."""
+    locked = ", ".join(
+        f"{j} = 0.0"
+        for j in (
+            "head_pan",
+            *(f"left_{k}" for k in ("s0", "s1", "e0", "e1", "w0", "w1", "w2")),
+            *(f"{s}_gripper_{f}_finger_joint" for s in "lr" for f in "lr"),
+        )
+    )
+    path = tmp_path / "robots" / "baxter_right.toml"
+    path.parent.mkdir()
+    path.write_text(
+        f"""name = "baxter_right"
+urdf = "erd:baxter_description/urdf/baxter.urdf"
+base = "fixed"
+tool_frame = "right_gripper"
+stance_frames = []
+locked_joints = {{ {locked} }}
+default_configuration = "ready"
+[configurations.ready]  # elbow bent, the hand forward and down, away from the limits
+right_s0 = 0.6
+right_s1 = -0.6
+right_e1 = 1.5
+right_w1 = 0.7
+[limits]
+acceleration = 4.0
+"""
+    )
+    report = run_short_harness(path, tmp_path, capsys)
+    assert report["config"]["robot"] == str(path)
+    scene = report["scene"]
+    # Baxter's URDF has its origin in the torso: the arm's reach sets the scene
+    assert scene["reach"] == pytest.approx(1.2, abs=0.01)
+    assert 0.0 < scene["radial"][0] < scene["radial"][1] < scene["reach"]

@@ -32,7 +32,7 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Final
 
@@ -97,16 +97,37 @@ SCALE: Final[dict[str, float]] = {
 They are ATHLETE's hand-tuned scene (box 0.30 m, platform 0.40 m, ...) over its reach,
 R = 1.8187 m, so ATHLETE's derived scene is that scene; ``docs/simulation.md`` lists them."""
 
-SPEED_PER_REACH = 0.06339
+SPEED_PER_REACH = 0.0635
 """The operator's mean stroke speed is at most this many reaches per second [1/s]."""
 
 SPEED_PER_JOINT = 0.1283
 """... and at most this fraction of ``omega R`` (``omega``: the tool chain's slowest joint
 velocity limit [rad/s]) [-]."""
 
-MAX_DEPTH = 0.9
-"""The task surface is at most this many reaches below the tool chain's first joint; a deeper
-ground gets a support of the height that makes up the difference [-]."""
+SUPPORT_STEP = 0.1
+"""The task surface is tried at the ground and then, in steps of this many reaches, higher (a
+fixed base: higher and lower in turn, the nearest first) (:func:`scene_for`) [-]."""
+
+SUPPORT_STEPS = 15
+"""Most steps tried each way (up to 1.5 R from the ground) [-]."""
+
+MAP_AZIMUTHS = 7
+"""Azimuths of the reach map of a placement sector (:func:`reach_map`)."""
+
+MAP_RADII = 5
+"""Radii of the reach map of a placement sector."""
+
+COVERAGE = 0.7
+"""The task surface is the nearest at which the tool reaches at least this fraction of the
+reach map's columns [-]."""
+
+MAX_MAPS = 8
+"""Most reach maps made while looking for the task surface."""
+
+MAP_MARGIN = 0.3
+"""Least distance of every joint from its limits in the reach maps of the surface search [rad]:
+twice the reach check's (:data:`IK_MARGIN`), room for the executor's own choice of joint motion
+and for recovering from pushes."""
 
 _TREMOR_RHO = 0.85  # AR(1) coefficient per sample of the tremor
 _JITTER = 0.1  # relative jitter of the sample period
@@ -200,6 +221,9 @@ class TaskScene:
         reach_margin: the reach check also reaches every point moved this far further out,
             away from the tool chain's first joint [m] (room to recover from a push outwards).
         path_spacing: largest distance between checked points along the path [m].
+        cells: the sector's :func:`reach_map` when the tool reaches less than
+            :data:`COVERAGE` of it (footprints are then drawn only in the cells it reaches),
+            else None.
     """
 
     robot: str
@@ -232,6 +256,7 @@ class TaskScene:
     ik_margin: float
     reach_margin: float
     path_spacing: float
+    cells: tuple[tuple[bool, ...], ...] | None = None
 
     @property
     def place_offset(self) -> FloatArray:
@@ -241,12 +266,12 @@ class TaskScene:
     @property
     def box_z(self) -> float:
         """Height of the box's grasp point (its top) as it stands on the task surface [m]."""
-        return _round(self.support_height + self.box_height)
+        return self.support_height + self.box_height
 
     @property
     def platform_z(self) -> float:
         """Height of the platform's top [m]."""
-        return _round(self.support_height + self.platform_height)
+        return self.support_height + self.platform_height
 
     @property
     def grasp_tolerance(self) -> float:
@@ -273,8 +298,8 @@ class TaskScene:
 
 
 def _round(x: float) -> float:
-    """``x`` to three significant digits (0 stays 0)."""
-    return float(f"{float(x):.3g}")
+    """``x`` to three significant digits; below 1 micrometre (rounding noise) 0 [m]."""
+    return 0.0 if abs(x) < 1e-6 else float(f"{float(x):.3g}")
 
 
 def _key(robot: str | Path) -> str:
@@ -291,13 +316,14 @@ def scene_for(robot: str | Path) -> TaskScene:
 
     Every length is :data:`SCALE` times the tool's reach R (:meth:`Reach.stretch`), rounded to
     three significant digits; the operator's speed is the lesser of :data:`SPEED_PER_REACH`
-    ``R`` and :data:`SPEED_PER_JOINT` ``omega R``; the box and platform stand on the ground
-    unless it is more than :data:`MAX_DEPTH` ``R`` below the tool chain's first joint. The
-    formulas and why: ``docs/simulation.md``.
+    ``R`` and :data:`SPEED_PER_JOINT` ``omega R``; the box and platform stand on the ground if
+    the tool reaches enough of the placement sector there, else on the nearest surface where it
+    does (:func:`_surface`). The formulas and why: ``docs/simulation.md``.
 
     Raises:
         robot_models.RobotModelError: the robot cannot be loaded (unknown name, bad file).
-        UnknownScene: its tool chain cannot carry the task (no joints, no reach).
+        UnknownScene: its tool chain cannot carry the task (no joints, no reach, no surface
+            height at which it reaches the sector's middle).
     """
     return _scene(_key(robot))
 
@@ -316,18 +342,16 @@ def _scene(key: str) -> TaskScene:
     ground = 0.0
     if robot.floating_base and reach.wheels.size:
         ground = float(np.mean(reach.wheels[:, 2])) - float(robot.stance_height)
-    depth = float(reach.shoulder[2]) - ground
-    support = ground + max(0.0, depth - MAX_DEPTH * r)
     stance = float(robot.stance_height) if robot.floating_base else 0.0
     footprint = math.sqrt(2.0) * s["platform_half_size"]  # circumscribed radius, larger one
-    return TaskScene(
+    scene = TaskScene(
         robot=key,
         configuration=robot.default_configuration,
         reach=_round(r),
         chain_length=_round(length),
         heading=reach.heading,
         ground=_round(ground),
-        support_height=_round(support),
+        support_height=_round(ground),
         box_height=s["box_height"],
         box_half_size=s["box_half_size"],
         platform_height=s["platform_height"],
@@ -351,6 +375,92 @@ def _scene(key: str) -> TaskScene:
         ik_margin=IK_MARGIN,
         reach_margin=s["reach_margin"],
         path_spacing=s["path_spacing"],
+    )
+    return _surface(scene, reach, ground)
+
+
+def _surface(scene: TaskScene, reach: Reach, ground: float) -> TaskScene:
+    """``scene`` on the nearest task surface where the tool reaches enough of the sector.
+
+    Surfaces are tried at the ground and then :data:`SUPPORT_STEP` ``R`` apart, nearest first
+    (a floating base: only above the ground). One whose sector's middle the tool does not reach
+    (:func:`_middle_reached`) is passed over; the first whose :func:`reach_map` (the joints
+    :data:`MAP_MARGIN` inside their limits) has at least
+    :data:`COVERAGE` of the cells reached is taken; failing that (within :data:`MAX_MAPS`
+    maps), the one with the most cells reached. Below :data:`COVERAGE`, the scene keeps its map
+    and footprints are drawn only in the cells reached (:func:`footprint_allowed`).
+
+    Raises:
+        UnknownScene: no surface at which the tool reaches the sector's middle.
+    """
+    robot = reach.robot
+    roomy = Reach(robot, scene.configuration, MAP_MARGIN)
+    # a floating base stands on the ground: supports rise from it; a fixed base's plane may
+    # also be above the surface (an arm mounted on a wall, a torso, a post)
+    steps = [0, *(k * d for k in range(1, SUPPORT_STEPS + 1) for d in (1, -1))]
+    if robot.floating_base:
+        steps = [k for k in steps if k >= 0]
+    best: tuple[int, TaskScene] | None = None
+    maps = 0
+    for k in steps:
+        surface = replace(scene, support_height=_round(ground + k * SUPPORT_STEP * scene.reach))
+        if not _middle_reached(surface, roomy):
+            continue
+        cells = reach_map(surface, roomy)
+        reached = sum(sum(row) for row in cells)
+        if reached >= COVERAGE * MAP_AZIMUTHS * MAP_RADII:
+            return surface
+        if best is None or reached > best[0]:
+            best = (reached, replace(surface, cells=cells))
+        maps += 1
+        if maps >= MAX_MAPS:
+            break
+    if best is not None:
+        return best[1]
+    below = "" if robot.floating_base else " or below"
+    raise UnknownScene(
+        scene.robot,
+        f"its tool does not reach the middle of the placement sector ({scene.radial[0]:.3g} to "
+        f"{scene.radial[1]:.3g} m from its first joint) on any surface up to "
+        f"{SUPPORT_STEPS * SUPPORT_STEP:.3g} R above{below} the ground (z = {ground:.3g} m)",
+    )
+
+
+def _column(scene: TaskScene, reach: Reach, azimuth: float, radius: float) -> bool:
+    """True when the tool reaches a column of the sector from the grasp up to the carry.
+
+    The column at ``azimuth`` [rad] from :attr:`TaskScene.heading` and ``radius`` [m] from the
+    chain's first joint: from home to above a box's grasp point there, down to the grasp
+    point, up to the carrying height over a platform there, with
+    :attr:`TaskScene.reach_margin` (the reach check of :func:`random_environment` on one
+    column).
+    """
+    a = scene.heading + azimuth
+    xy = reach.shoulder[:2] + radius * np.array([math.cos(a), math.sin(a)])
+    grasp = np.array([xy[0], xy[1], scene.box_z])
+    carry = scene.platform_z + scene.box_height + scene.clearance
+    points = np.array([grasp + _up(scene.approach_height), grasp, [xy[0], xy[1], carry]])
+    return reach.reaches_path(points, scene.reach_margin, scene.path_spacing)
+
+
+def _middle_reached(scene: TaskScene, reach: Reach) -> bool:
+    """True when the tool reaches the column straight ahead, midway out (:func:`_column`)."""
+    return _column(scene, reach, 0.0, 0.5 * (scene.radial[0] + scene.radial[1]))
+
+
+def reach_map(scene: TaskScene, reach: Reach) -> tuple[tuple[bool, ...], ...]:
+    """Which columns of the placement sector the tool reaches (:func:`_column`).
+
+    Returns:
+        :data:`MAP_AZIMUTHS` rows (azimuths evenly from ``-azimuth`` to ``+azimuth``) of
+        :data:`MAP_RADII` flags (radii evenly over :attr:`TaskScene.radial`).
+    """
+    lo, hi = scene.radial
+    return tuple(
+        tuple(
+            _column(scene, reach, float(az), float(rad)) for rad in np.linspace(lo, hi, MAP_RADII)
+        )
+        for az in np.linspace(-scene.azimuth, scene.azimuth, MAP_AZIMUTHS)
     )
 
 
@@ -388,6 +498,8 @@ class Reach:
 
         self.robot = robot
         self.kin = Kinematics(robot)
+        self._data = robot.create_data()
+        self._tool_id = robot.frame_id(robot.tool_frame)
         self.q_home = robot.configuration(configuration)
         self.columns = robot.chain_joints(robot.tool_frame)
         if not self.columns:
@@ -435,25 +547,34 @@ class Reach:
 
     def tool(self, q: FloatArray) -> FloatArray:
         """Tool position at configuration ``q``, shape (3,) [m]."""
-        self.kin.update(q)
-        return np.array(self.kin.position(self.robot.tool_frame), dtype=float)
+        return self._tool(q)[0]
+
+    def _tool(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Tool position (3,) [m] and its Jacobian on the chain's joints (3, k) at ``q``.
+
+        Pinocchio's ``computeFrameJacobian`` evaluates only the joints between the root and the
+        tool: the hot path of :meth:`solve`.
+        """
+        import pinocchio as pin
+
+        jac = pin.computeFrameJacobian(
+            self.robot.model, self._data, q, self._tool_id, pin.LOCAL_WORLD_ALIGNED
+        )
+        position = np.array(self._data.oMf[self._tool_id].translation)
+        return position, jac[:3, self._v_index]
 
     def stretch(self) -> float:
-        """The tool's reach R: its farthest distance from the chain's first joint [m].
+        """The tool's reach R: how far out it gets from the chain's first joint [m].
 
-        The tool is driven by :meth:`solve` from home towards points far out along
-        :attr:`heading`: level with the first joint, 45 degrees and 75 degrees below it; R is
-        the largest distance reached, at most the chain's length.
+        The tool is driven by :meth:`solve` from home towards a point three chain lengths out
+        along :attr:`heading`, level with the first joint, the joints kept ``ik_margin``
+        inside their limits; R is its distance from the first joint then, at most the chain's
+        length (the placement sector lies out along the heading).
         """
         length = float(np.sum(np.linalg.norm(np.diff(self.chain_points(), axis=0), axis=1)))
-        best = 0.0
-        c, s = math.cos(self.heading), math.sin(self.heading)
-        for down in (0.0, 45.0, 75.0):
-            a = math.radians(down)
-            u = np.array([c * math.cos(a), s * math.cos(a), -math.sin(a)])
-            q, _ = self.solve(self.shoulder + 3.0 * max(length, 1e-3) * u, iterations=400)
-            best = max(best, float(np.linalg.norm(self.tool(q) - self.shoulder)))
-        return min(best, length)
+        u = np.array([math.cos(self.heading), math.sin(self.heading), 0.0])
+        q, _ = self.solve(self.shoulder + 3.0 * max(length, 1e-3) * u, iterations=400)
+        return min(float(np.linalg.norm(self.tool(q) - self.shoulder)), length)
 
     def solve(
         self, target: FloatArray, q_start: FloatArray | None = None, iterations: int = 200
@@ -471,21 +592,42 @@ class Reach:
         q = np.array(self.q_home if q_start is None else q_start, dtype=float)
         target = np.asarray(target, dtype=float)
         damping = 1e-2
-        err = np.inf
         for _ in range(iterations):
-            self.kin.update(q)
-            e = target - np.asarray(self.kin.position(self.robot.tool_frame), dtype=float)
-            err = float(np.linalg.norm(e))
-            if err < 0.2 * IK_TOLERANCE:
+            position, jac = self._tool(q)
+            e = target - position
+            if math.sqrt(float(e @ e)) < 0.2 * IK_TOLERANCE:
                 break
-            jac = np.asarray(self.kin.jacobian(self.robot.tool_frame), dtype=float)
-            jac = jac[:, self._v_index]
-            step = jac.T @ np.linalg.solve(jac @ jac.T + damping * np.eye(3), e)
+            joints = q[self._q_index]
+            step = self._step(jac, e, joints, damping)
             scale = max(1.0, float(np.max(np.abs(step))) / 0.2)
-            q[self._q_index] = np.clip(q[self._q_index] + step / scale, self.lower, self.upper)
-        self.kin.update(q)
-        err = float(np.linalg.norm(target - np.asarray(self.kin.position(self.robot.tool_frame))))
-        return q, err
+            q[self._q_index] = np.clip(joints + step / scale, self.lower, self.upper)
+        e = target - self._tool(q)[0]
+        return q, math.sqrt(float(e @ e))
+
+    def _step(
+        self, jac: FloatArray, e: FloatArray, joints: FloatArray, damping: float
+    ) -> FloatArray:
+        """A damped least-squares step of the chain's joints, shape (k,) [rad].
+
+        Joints at a limit that the step would push further out are taken out of the step and
+        it is solved again without them (at most three times), so the other joints make up for
+        them instead of the clipped step stalling there.
+        """
+        step: FloatArray = jac.T @ _solve3(jac @ jac.T, damping, e)
+        at_lower = joints <= self.lower + 1e-12
+        at_upper = joints >= self.upper - 1e-12
+        if not (at_lower.any() or at_upper.any()):
+            return step
+        free = np.ones(joints.shape[0], dtype=bool)
+        for _ in range(3):
+            stuck = free & ((at_lower & (step < 0.0)) | (at_upper & (step > 0.0)))
+            if not stuck.any() or stuck.sum() == free.sum():
+                break
+            free &= ~stuck
+            j = jac[:, free]
+            step = np.zeros(joints.shape[0])
+            step[free] = j.T @ _solve3(j @ j.T, damping, e)
+        return step
 
     def reaches_path(self, points: FloatArray, margin: float = 0.0, spacing: float = 0.05) -> bool:
         """True when the tool follows the polyline ``points`` by continuation from home.
@@ -512,6 +654,27 @@ class Reach:
                         return False
             here = p
         return True
+
+
+def _solve3(a: FloatArray, damping: float, b: FloatArray) -> FloatArray:
+    """``(a + damping I)^-1 b`` for a symmetric (3, 3) ``a`` and (3,) ``b`` (adjugate)."""
+    a00, a01, a02 = float(a[0, 0]) + damping, float(a[0, 1]), float(a[0, 2])
+    a11, a12, a22 = float(a[1, 1]) + damping, float(a[1, 2]), float(a[2, 2]) + damping
+    c00 = a11 * a22 - a12 * a12
+    c01 = a02 * a12 - a01 * a22
+    c02 = a01 * a12 - a02 * a11
+    c11 = a00 * a22 - a02 * a02
+    c12 = a01 * a02 - a00 * a12
+    c22 = a00 * a11 - a01 * a01
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    return np.array(
+        [
+            (c00 * b0 + c01 * b1 + c02 * b2) / det,
+            (c01 * b0 + c11 * b1 + c12 * b2) / det,
+            (c02 * b0 + c12 * b1 + c22 * b2) / det,
+        ]
+    )
 
 
 def reach_for(robot: str | Path) -> Reach:
@@ -604,8 +767,11 @@ def footprint_allowed(p: FloatArray, scene: TaskScene, reach: Reach) -> bool:
 
     It is at least :attr:`TaskScene.wheel_clearance` from every stance frame and, on a robot
     standing on three or more, outside their horizontal hull by the larger footprint's
-    circumscribed radius (the chassis stands over the hull).
+    circumscribed radius (the chassis stands over the hull). With a reach map
+    (:attr:`TaskScene.cells`), its nearest cell is one the tool reaches.
     """
+    if scene.cells is not None and not _in_reached_cell(p, scene, reach):
+        return False
     if not reach.wheels.size:
         return True
     if np.min(np.linalg.norm(reach.wheels[:, :2] - p, axis=1)) < scene.wheel_clearance:
@@ -617,6 +783,19 @@ def footprint_allowed(p: FloatArray, scene: TaskScene, reach: Reach) -> bool:
         if polygon_margin(p, reach.hull) > -footprint:
             return False
     return True
+
+
+def _in_reached_cell(p: FloatArray, scene: TaskScene, reach: Reach) -> bool:
+    """True when the reach-map cell nearest to the footprint centre ``p`` is reached."""
+    if scene.cells is None:
+        return True
+    d = np.asarray(p, dtype=float)[:2] - reach.shoulder[:2]
+    azimuth = float(np.angle(np.exp(1j * (math.atan2(d[1], d[0]) - scene.heading))))
+    lo, hi = scene.radial
+    n_az, n_r = len(scene.cells), len(scene.cells[0])
+    i = round((azimuth + scene.azimuth) / (2.0 * scene.azimuth) * (n_az - 1))
+    j = round((float(np.linalg.norm(d)) - lo) / max(hi - lo, 1e-9) * (n_r - 1))
+    return bool(scene.cells[min(max(i, 0), n_az - 1)][min(max(j, 0), n_r - 1)])
 
 
 def _draw_footprint(rng: np.random.Generator, scene: TaskScene, reach: Reach) -> FloatArray:

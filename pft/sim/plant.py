@@ -8,11 +8,13 @@ what was measured on the way (limit excesses, wheel drift, the box's state).
 
 - **Joints**: every joint has a velocity servo with a first-order lag (``tau``) and rate
   saturation at its acceleration limit, a proportional position term (``kp``), targets clipped to
-  the joint limits and no hard stops (any excess is visible in the metrics).
+  the joint limits and no hard stops against the servo (any excess the commands cause is
+  visible in the metrics).
 - **Chassis** (a floating base): the stance wheels stay on their ground points; the chassis
   moves so that the legs' joint rates keep them there, and what they cannot is the wheel drift.
 - **Pushes** (:mod:`pft.sim.disturbance`): a joint velocity impulse, a force on the tool through
-  a joint-space admittance, a chassis push absorbed by the stance legs.
+  a joint-space admittance, a chassis push absorbed by the stance legs. The rates a force or a
+  chassis push adds stop at a joint's position limit (its hard stop takes the load).
 - **Box**: held while the gripper is closed near its grasp point; released near the platform it
   rests on it, elsewhere it drops to the ground (the surface it stood on, ``ground``).
 
@@ -606,7 +608,8 @@ def _servo(
         u: actuator velocity states [rad/s], shape (n,); advanced in place.
         q_goal: position targets, clipped to the limits [rad], shape (n,).
         v_ff: feed-forward rates [rad/s], shape (n,).
-        extra: rates added by pushes at each sub-step [rad/s], shape (k, n).
+        extra: rates added by pushes at each sub-step [rad/s], shape (k, n); a joint's push
+            rate stops where it would carry the joint past a position limit (its hard stop).
         kp: position gain [1/s].
         lag: ``1 - exp(-h / tau)``.
         h: sub-step [s].
@@ -633,10 +636,16 @@ def _servo(
             du = min(max(du, -step), step)
             u_new = min(max(u[i] + du, -v_max[i]), v_max[i])
             # trapezoidal rule: exact while the acceleration saturates
-            r = 0.5 * (u[i] + u_new) + extra[s, i]
-            r = min(max(r, -v_max[i]), v_max[i])
+            own = 0.5 * (u[i] + u_new)
+            # a push does not carry a joint past a position limit: its hard stop takes the load
+            e = extra[s, i]
+            if e > 0.0:
+                e = min(e, max(0.0, (q_max[i] - q[i]) / h - own))
+            elif e < 0.0:
+                e = max(e, min(0.0, (q_min[i] - q[i]) / h - own))
+            r = min(max(own + e, -v_max[i]), v_max[i])
             rates[s, i] = r
-            end[i] = min(max(u_new + extra[s, i], -v_max[i]), v_max[i])
+            end[i] = min(max(u_new + e, -v_max[i]), v_max[i])
             u[i] = u_new
             q[i] += r * h
             worst = max(worst, q[i] - q_max[i], q_min[i] - q[i])
