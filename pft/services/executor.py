@@ -57,7 +57,8 @@ rejection's reason) when there was one, and ``state_source`` (``pft`` or ``ros2`
 
 **ROS 2** (``ros2`` settings, ``pft executor --ros2``): the daemon is also the ROS 2 node
 ``pft_executor``. Its state input is then ``sensor_msgs/msg/JointState`` on ``joint_states``
-(and, for a floating base, the newest ``nav_msgs/msg/Odometry`` on ``odom``) *instead of*
+(and, for a floating base, the ``nav_msgs/msg/Odometry`` on ``odom`` of the same stamp, or
+else the newest) *instead of*
 ``pft/<robot>/state``, so a real robot's ``joint_state_broadcaster`` can feed it (joints in
 any order, extra joints ignored; a message missing a joint of the robot is a rejected state).
 Besides ``pft/<robot>/command`` and ``pft/<robot>/status`` it publishes every command as a
@@ -879,10 +880,11 @@ class _Outputs:
 class _ExecutorRos2:
     """The daemon's ROS 2 side: joint states (+ odometry) in; command, gripper, diagnostics out.
 
-    The state callbacks (Zenoh's threads) turn a ``JointState`` (with the newest
-    ``Odometry``, floating base) into pft's state bytes and append them to the state inbox
-    like a ``pft/<robot>/state`` sample, so the loop is the same for both; a message that is
-    no state of the robot is queued as a rejection the loop counts (:meth:`take_rejections`).
+    The state callbacks (Zenoh's threads) turn a ``JointState`` (with the ``Odometry`` of
+    the same stamp, or else the newest, for a floating base) into pft's state bytes and
+    append them to the state inbox like a ``pft/<robot>/state`` sample, so the loop is the
+    same for both; a message that is no state of the robot is queued as a rejection the loop
+    counts (:meth:`take_rejections`).
     """
 
     def __init__(
@@ -897,7 +899,8 @@ class _ExecutorRos2:
         robot = core.robot
         self.names = tuple(robot.limits.names)
         self.floating = bool(robot.floating_base)
-        self._odom: Any = None
+        self._odoms: collections.deque[Any] = collections.deque(maxlen=16)
+        self._waiting_logged = False
         self._rejections: collections.deque[tuple[str, str]] = collections.deque(maxlen=256)
         self.node = wire.Ros2Node(session, "pft_executor", ros2.domain, ros2.namespace)
         self.state_sub = self.node.subscriber(
@@ -914,6 +917,7 @@ class _ExecutorRos2:
                 self._on_odom,
                 on_reject=lambda why: self._rejections.append((topics.ODOM, why)),
             )
+        self._odom_topic = self.odom_sub.fqn if self.odom_sub is not None else topics.ODOM
         self.command_pub = self.node.publisher(ros2.command_topic_name, ros2.command_type)
         self.gripper_pub = self.node.publisher(topics.GRIPPER, messages.BOOL)
         self.diag_pub = self.node.publisher(topics.DIAGNOSTICS, messages.DIAGNOSTIC_ARRAY)
@@ -928,12 +932,26 @@ class _ExecutorRos2:
         )
 
     def _on_odom(self, msg: Any, info: Any) -> None:
-        self._odom = msg
+        self._odoms.append(msg)
+
+    def _odom_for(self, stamp: Any) -> Any:
+        """The odometry of the same stamp as a joint state if it came, else the newest."""
+        odoms = list(self._odoms)
+        for odom in reversed(odoms):
+            if odom.header.stamp == stamp:
+                return odom
+        return odoms[-1] if odoms else None
 
     def _on_joint_state(self, msg: Any, info: Any) -> None:
         arrival = time.monotonic()
+        odom = self._odom_for(msg.header.stamp) if self.floating else None
+        if self.floating and odom is None:  # not yet a state: wait for the base's odometry
+            if not self._waiting_logged:
+                self._waiting_logged = True
+                log.info("joint states arrive; waiting for odometry on %s", self._odom_topic)
+            return
         try:
-            state = self._m.robot_state(msg, self.names, self.floating, self._odom)
+            state = self._m.robot_state(msg, self.names, self.floating, odom)
             data = codec.encode_state(state)
         except (self._m.MessageError, ExecutorError, codec.CodecError) as exc:
             self._rejections.append((self.state_sub.fqn, str(exc)))

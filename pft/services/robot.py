@@ -535,9 +535,9 @@ class _SimRos2:
         m = self._messages
         self._q_now = np.array(state.q[self.sim.robot.joint_slice_q], dtype=float)
         self._stamp_now = state.stamp
-        self.joint_pub.publish(m.joint_state(state, self.names, self.floating))
-        if self.odom_pub is not None:
+        if self.odom_pub is not None:  # first: the joint state's reader pairs it by stamp
             self.odom_pub.publish(m.odometry(state, "odom", self.base_frame))
+        self.joint_pub.publish(m.joint_state(state, self.names, self.floating))
 
     def close(self) -> None:
         """Undeclare the node, its publishers, subscribers and tokens."""

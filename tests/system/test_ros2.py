@@ -18,6 +18,7 @@ import threading
 import time
 
 import numpy as np
+import pytest
 from processes import Samples
 from rosbags.typesys import Stores, get_typestore
 
@@ -431,3 +432,35 @@ def test_the_learner_latches_its_tube_as_markers_for_late_joiners(
         for t in live
     ), live
     system.stop_cleanly("learner", within=2.0)
+
+
+@pytest.mark.slow
+def test_athlete_tracks_its_tube_from_joint_states_and_odometry(
+    system: LoopbackSystem, tmp_path
+) -> None:
+    """The floating base end to end: ATHLETE's executor builds its state from joint_states
+    and odom (paired by stamp) and tracks the learned box-to-platform tube."""
+    import faultnet as fn
+
+    scene = fn.write_scene(tmp_path / "scene")
+    rec = fn.Recorder(system.session)
+    served = fn.serve_tube(system.session, scene.tube_bytes)
+    try:
+        system.start("sim", fn.sim_argv(system.port, scene, "--ros2"))
+        system.start("executor", fn.executor_argv(system.port, "--ros2"))
+        system.wait_alive(["robot", "executor"], timeout=60.0)
+        _, first = rec.wait_status(fn.tracking, timeout=60.0, what="tracking")
+        _, later = rec.wait_status(
+            lambda m: m.status.progress > first.status.progress + 0.05,
+            timeout=60.0,
+            what="the tube clock advancing",
+        )
+    finally:
+        served.undeclare()
+    assert later.extra["state_source"] == "ros2"
+    assert later.extra["states_rejected"] == 0 and later.extra["states"] > 50
+    assert later.status.mode in ("tracking", "recovering") and later.status.inside
+    f = fn.sim_facts(system.session)
+    assert f["command_source"] == "ros2" and f["commands_rejected"] == 0
+    system.stop_cleanly("executor", within=2.0)
+    system.stop_cleanly("sim", within=2.0)
