@@ -113,12 +113,18 @@ def test_page_draws_robot_and_tube_and_its_push_reaches_the_simulator(system, sc
     from playwright.sync_api import sync_playwright
 
     session = system.session
+    tube = (scene / "tube.json").read_bytes()
+
+    def answer(query):  # the learner's queryable: a view that asks at start gets the tube
+        query.reply(f"pft/{ROBOT}/tube", tube)
+        query.drop()
+
+    learner = session.declare_queryable(f"pft/{ROBOT}/tube", answer)
     env = str(scene / "env.json")
     system.start("sim", system.client("sim", "--robot", ROBOT, "--environment", env))
     system.start("view", system.client("view", "--robot", ROBOT, "--port", "0"))
     system.wait_alive(["robot"], robot=ROBOT, timeout=60.0)
     url = view_url(system)
-    tube = (scene / "tube.json").read_bytes()
     session.put(f"pft/{ROBOT}/tube", tube)  # as the learner puts it
     pauses = Samples(session, f"pft/{ROBOT}/pause")
 
@@ -159,6 +165,7 @@ def test_page_draws_robot_and_tube_and_its_push_reaches_the_simulator(system, sc
             browser.close()
 
     # the page came from the view alone: nothing was fetched from anywhere else
+    learner.undeclare()
     foreign = [u for u in requests if not u.startswith((url, "blob:" + url, "data:"))]
     assert not foreign, f"the page fetched {foreign}"
     system.stop_cleanly("view", within=2.0)
