@@ -78,12 +78,18 @@ class Ros2Settings:
         """The command's message type."""
         return COMMAND_TYPES[self.command]
 
-    def argv(self) -> list[str]:
-        """The command-line flags that give a child process these settings."""
+    def argv(self, command: bool = True) -> list[str]:
+        """The command-line flags that give a child process these settings.
+
+        Args:
+            command: include ``--ros2-command`` (and its topic): for ``pft sim`` and ``pft
+                executor``, not for ``pft learner``.
+        """
         out = ["--ros2", "--ros-domain", str(self.domain), "--ros-namespace", self.namespace]
-        out += ["--ros2-command", self.command]
-        if self.command_topic is not None:
-            out += ["--ros2-command-topic", self.command_topic]
+        if command:
+            out += ["--ros2-command", self.command]
+            if self.command_topic is not None:
+                out += ["--ros2-command-topic", self.command_topic]
         return out
 
 
