@@ -202,6 +202,11 @@ def _run(
                 write_environment(env_path, env)
                 system = stack.enter_context(LoopbackSystem(out / "logs", CONNECT_TIMEOUT))
                 session = system.session
+                endpoint = f"tcp/127.0.0.1:{system.port}"
+                print(
+                    f"demo: bus on {endpoint} (watch: pft status --follow --connect {endpoint})",
+                    flush=True,
+                )
             subs = _subscribe(session, keys, record, recorder)
             token = session.liveliness().declare_token(keys.alive("demo"))
             if system is None:
