@@ -326,21 +326,23 @@ def _robot_arg(robot: str) -> str:
 def _start(system: LoopbackSystem, settings: DemoSettings, demos: Path, env_path: Path) -> None:
     """Start the learner, the simulated robot and the executor as clients of ``system``."""
     robot = ("--robot", _robot_arg(settings.robot))
+    ros2 = [] if settings.ros2 is None else settings.ros2.argv()
+    ros2_learner = [] if settings.ros2 is None else settings.ros2.argv(command=False)
     system.start(
         "learner",
         system.client(
             "learner", "--demos", str(demos), "--environment", str(env_path), "--no-progress",
-            *robot,
+            *robot, *ros2_learner,
         ),
     )  # fmt: skip
     system.start(
         "robot",
         system.client(
             "sim", "--environment", str(env_path), "--dt", str(settings.dt),
-            "--time-scale", str(settings.time_scale), "--lockstep", *robot,
+            "--time-scale", str(settings.time_scale), "--lockstep", *robot, *ros2,
         ),
     )  # fmt: skip
-    system.start("executor", system.client("executor", "--dt", str(settings.dt), *robot))
+    system.start("executor", system.client("executor", "--dt", str(settings.dt), *robot, *ros2))
 
 
 def _start_view(system: LoopbackSystem, settings: DemoSettings, port: int) -> None:

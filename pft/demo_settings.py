@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from pft.errors import PftError
+from pft.ros2.topics import Ros2Settings
 
 
 class DemoError(PftError):
@@ -42,6 +43,8 @@ class DemoSettings:
         startup_timeout: wall-clock limit for every process to declare its liveliness [s].
         progress: show a progress bar on stderr.
         external: start nothing; join the bus of ``run_demo``'s options instead.
+        ros2: run the learner, the simulated robot and the executor with ``--ros2`` and these
+            settings (docs/ros2.md), or None.
     """
 
     out: Path = Path("demo_out")
@@ -60,6 +63,7 @@ class DemoSettings:
     startup_timeout: float = 25.0
     progress: bool = True
     external: bool = False
+    ros2: Ros2Settings | None = None
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.push_at <= 1.0:

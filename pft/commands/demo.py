@@ -13,6 +13,7 @@ from pft import bus
 from pft.commands.robot_arg import load_robot
 from pft.demo import DemoSettings, run_demo
 from pft.demo_report import summary_lines
+from pft.ros2.topics import add_ros2_arguments, ros2_from_args
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -64,6 +65,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--no-record", action="store_true", help="record nothing")
     bus.add_bus_arguments(parser)
+    add_ros2_arguments(parser, command=True)
 
 
 def _timeout(given: float | None, external: bool) -> float:
@@ -85,6 +87,7 @@ def run(args: argparse.Namespace) -> int:
         timeout=_timeout(args.timeout, args.external),
         progress=not args.no_progress,
         external=args.external,
+        ros2=ros2_from_args(args),
     )
     recording = False if args.no_record else (args.record or True)
     report = run_demo(
