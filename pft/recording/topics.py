@@ -39,14 +39,17 @@ from typing import Any, Final
 
 from pft.recording import layout
 from pft.recording.recorder import Recorder, RecordingSummary, Track
+from pft.ros2 import topics as ros2_topics
 
-JOINT_STATES: Final = "/joint_states"
-ODOM: Final = "/odom"
-JOINT_TRAJECTORY: Final = "/joint_trajectory_controller/joint_trajectory"
-GRIPPER: Final = "/pft/gripper"
-DIAGNOSTICS: Final = "/diagnostics"
+# the ROS 2 topics as pft.ros2 names them (relative), recorded at the root of the namespace
+JOINT_STATES: Final = "/" + ros2_topics.JOINT_STATES
+ODOM: Final = "/" + ros2_topics.ODOM
+JOINT_TRAJECTORY: Final = "/" + ros2_topics.COMMAND_TOPICS["trajectory"]
+GRIPPER: Final = "/" + ros2_topics.GRIPPER
+DIAGNOSTICS: Final = "/" + ros2_topics.DIAGNOSTICS
+TUBE_MARKERS: Final = "/" + ros2_topics.TUBE_MARKERS
+# pft's own payloads, recorded as std_msgs/msg/String
 STATUS: Final = "/pft/status"
-TUBE_MARKERS: Final = "/pft/tube_markers"
 TUBE: Final = "/pft/tube"
 ENVIRONMENT: Final = "/pft/environment"
 DISTURB: Final = "/pft/disturb"
