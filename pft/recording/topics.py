@@ -89,6 +89,7 @@ class BusRecorder:
         self.robot = robot
         self._names: list[str] = [] if robot is None else list(robot.limits.names)
         self._floating = bool(robot is not None and robot.floating_base)
+        self._base = "base_link" if robot is None else _base_frame(robot)
         self._name = "" if robot is None else str(robot.name)
         self._nq = None if robot is None else int(robot.model.nq)
         self._nv = None if robot is None else int(robot.model.nv)
@@ -184,7 +185,7 @@ class BusRecorder:
     def _odometry(self, payload: bytes) -> Any:
         from pft.ros2 import messages
 
-        return messages.odometry(self._decode_state(payload))
+        return messages.odometry(self._decode_state(payload), child_frame_id=self._base)
 
     def _decode_command(self, payload: bytes) -> Any:
         from pft import codec
@@ -274,3 +275,9 @@ def tee(callback: Callable[[Any], None], record: Callable[[bytes], None] | None)
         callback(sample)
 
     return on_sample
+
+
+def _base_frame(robot: Any) -> str:
+    from pft.ros2 import messages
+
+    return messages.base_frame(robot)

@@ -38,7 +38,7 @@ from rosbags.typesys.store import Typestore
 from executor.state import Command, RobotState, Status
 from learner.tube import Tube
 from pft.errors import PftError
-from robot_models import FloatArray
+from robot_models import FloatArray, Robot
 
 ROS_DISTRO: Final = "jazzy"
 """The ROS 2 release whose message definitions and type hashes pft follows."""
@@ -268,6 +268,19 @@ def joint_state(state: RobotState, names: Sequence[str], floating_base: bool) ->
         velocity=_f64(state.v[nv0:]),
         effort=_EMPTY_F64,
     )
+
+
+def base_frame(robot: Robot) -> str:
+    """The odometry's child frame: the floating base's body (the first body on the free flyer).
+
+    ``base_link`` for a fixed-base robot or a model without such a body.
+    """
+    if not robot.floating_base:
+        return "base_link"
+    for frame in robot.model.frames:
+        if int(frame.parentJoint) == 1 and str(frame.name) != "root_joint":
+            return str(frame.name)
+    return "base_link"
 
 
 def odometry(state: RobotState, frame_id: str = "odom", child_frame_id: str = "base_link") -> Any:

@@ -471,7 +471,7 @@ class _SimRos2:
         self.inbox = inbox
         self.names = tuple(sim.robot.limits.names)
         self.floating = bool(sim.robot.floating_base)
-        self.base_frame = _base_frame(sim.robot)
+        self.base_frame = messages.base_frame(sim.robot)
         self.node = wire.Ros2Node(session, "pft_sim", ros2.domain, ros2.namespace)
         self.joint_pub = self.node.publisher(topics.JOINT_STATES, messages.JOINT_STATE)
         self.odom_pub = (
@@ -542,16 +542,6 @@ class _SimRos2:
     def close(self) -> None:
         """Undeclare the node, its publishers, subscribers and tokens."""
         self.node.close()
-
-
-def _base_frame(robot: Any) -> str:
-    """The name of the floating base's body (the odometry's child frame); ``base_link`` else."""
-    if not robot.floating_base:
-        return "base_link"
-    for frame in robot.model.frames:
-        if int(frame.parentJoint) == 1 and str(frame.name) != "root_joint":
-            return str(frame.name)
-    return "base_link"
 
 
 def _await_answer(
