@@ -49,6 +49,11 @@ tube mean beyond it, or the tool stuck outside and no closer; ``mode = "unreacha
 robot holds still), the status says why in ``last_error`` and the log gets one warning per
 tube naming the robot, the tube id and what is out of reach.
 
+**Mode changes** (approach, tracking, recovering, done, decelerating, unreachable, idle) are
+logged at INFO with the reason, ``robot R: tracking -> recovering: the tool left tube ID; ...``
+(:func:`mode_change_reason`); a mode flickering faster than once a second is logged at most
+once a second, with the count of the changes in between.
+
 The status carries ``extra``: ``state_age_ms`` (the state's arrival to the start of its
 step), ``daemon_ms`` (the state's arrival to its command being encoded, ready to put),
 ``rate_hz`` (commands per second over the last second), ``paused``, counts of ``states``,
@@ -104,6 +109,42 @@ PAUSE_MAX_BYTES: Final = 1024
 """Largest pause payload read [bytes]."""
 PAUSED: Final = "paused by an operator (pft/<robot>/pause); braking and holding"
 """The ``last_error`` of a status while paused (``<robot>`` is the robot's name)."""
+
+
+MODE_LOG_INTERVAL: Final = 1.0
+"""At most one mode-change line per this interval [s] (:meth:`DaemonCore._log_mode`)."""
+
+
+def mode_change_reason(status: Status) -> str:
+    """Why the executor is in ``status.mode``, for the INFO line of a mode change.
+
+    The status's own ``last_error`` when it has one (a stale state, a pause, a failed solve,
+    what is out of reach, waiting for a tube); otherwise what the mode means, with the tool's
+    Mahalanobis distance to the tube and the tube's progress.
+
+    Args:
+        status: the status entering the mode.
+
+    Returns:
+        One line of text.
+    """
+    where = f"distance {status.mahalanobis:.2f}, progress {100.0 * status.progress:.0f} %"
+    tube = status.tube_id or "(no id)"
+    meaning = {
+        "idle": "no tick has run yet",
+        "approach": f"bringing the tool to the first node of tube {tube}",
+        "tracking": f"the tool is inside tube {tube} and its clock runs ({where})",
+        "recovering": f"the tool left tube {tube}; its clock waits until it is back ({where})",
+        "done": f"the clock reached the end of tube {tube} with the tool inside ({where})",
+        "decelerating": "braking within the joint limits",
+        "unreachable": f"tube {tube} is out of reach; holding still",
+    }
+    text = meaning.get(status.mode, status.mode)
+    if not status.last_error:
+        return text
+    if status.mode in ("tracking", "recovering", "done", "approach"):
+        return f"{text}; last error: {status.last_error}"
+    return status.last_error
 
 
 class PauseError(PftError):
@@ -355,6 +396,10 @@ class DaemonCore:
         self.state_source = "pft" if settings.ros2 is None else "ros2"
         self.sent_status: tuple[Status, dict[str, Any]] | None = None
         """The status last encoded and its ``extra`` (for the ROS 2 diagnostics)."""
+        self._logged_mode: str | None = None
+        """The mode the log last reported (:meth:`_log_mode`)."""
+        self._logged_at: float | None = None
+        self._unlogged_changes = 0
 
     # ------------------------------------------------------------------ inputs
 
@@ -520,7 +565,34 @@ class DaemonCore:
 
     def _encode_status(self, status: Status, extra: dict[str, Any]) -> bytes:
         self.sent_status = (status, extra)
+        self._log_mode(status)
         return codec.encode_status(status, extra)
+
+    def _log_mode(self, status: Status) -> None:
+        """Log a change of mode at INFO with its reason (:func:`mode_change_reason`).
+
+        A mode flickering faster than :data:`MODE_LOG_INTERVAL` (a tool riding the tube's
+        boundary) is logged at most once per interval; the line then says how many changes
+        came in between, and the log catches up with the current mode within the interval.
+        """
+        if status.mode == self._logged_mode:
+            return
+        now = time.monotonic()
+        if self._logged_at is not None and now - self._logged_at < MODE_LOG_INTERVAL:
+            self._unlogged_changes += 1
+            return
+        skipped = ""
+        if self._unlogged_changes:
+            skipped = f" ({self._unlogged_changes} quicker changes not logged)"
+        log.info(
+            "robot %s: %s -> %s: %s%s",
+            self.name,
+            self._logged_mode or "start",
+            status.mode,
+            mode_change_reason(status),
+            skipped,
+        )
+        self._logged_mode, self._logged_at, self._unlogged_changes = status.mode, now, 0
 
     def _log_unreachable(self, status: Status) -> None:
         """Log, once per tube, that the tool chain cannot reach the tube, and what is out of it.
