@@ -10,7 +10,8 @@ An error under one of the project's four roots (:class:`learner.errors.LearnerEr
 :class:`executor.errors.ExecutorError`, :class:`robot_models.errors.RobotModelError`,
 :class:`pft.errors.PftError`) is printed as one line, ``pft COMMAND: error: MESSAGE``, and
 gives exit status 2; an interrupt (Ctrl-C) gives 130, and output cut short by its reader
-(a closed pipe) 141, the shell's status for SIGPIPE.
+(a closed pipe) 141, the shell's status for SIGPIPE. ``pft --version`` prints the installed
+version.
 """
 
 from __future__ import annotations
@@ -92,6 +93,21 @@ def _available() -> dict[str, tuple[str, str]]:
     return found
 
 
+def version() -> str:
+    """The installed version of the ``pft`` distribution (``pft --version``).
+
+    From the package metadata (``pyproject.toml``'s ``version``); ``"unknown"`` when ``pft`` is
+    run from a source tree that was never installed.
+    """
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as installed
+
+    try:
+        return installed("pft")
+    except PackageNotFoundError:
+        return "unknown"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``pft``; returns the process exit status (0 success, 2 user error)."""
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -99,6 +115,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="pft", description="Probabilistic flow tubes: learn, adapt, execute."
     )
+    parser.add_argument("--version", action="version", version=f"pft {version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     chosen = argv[0] if argv and argv[0] in available else None
     for name, (module, text) in available.items():

@@ -10,6 +10,7 @@ import math
 from pathlib import Path
 
 from pft import bus
+from pft.commands.progress import add_progress_argument, show_progress
 from pft.commands.robot_arg import load_robot
 from pft.demo import DemoSettings, run_demo
 from pft.demo_report import summary_lines
@@ -51,7 +52,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="PORT",
         help="the web view's port with --view (default 8080)",
     )
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_progress_argument(parser)
     parser.add_argument(
         "--external",
         action="store_true",
@@ -85,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
         time_scale=args.time_scale,
         push_at=args.push_at,
         timeout=_timeout(args.timeout, args.external),
-        progress=not args.no_progress,
+        progress=show_progress(args),
         external=args.external,
         ros2=ros2_from_args(args),
     )

@@ -18,6 +18,7 @@ import os
 from pathlib import Path
 
 from learner import experiments
+from pft.commands.progress import add_progress_argument, show_progress
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -29,7 +30,7 @@ def _common(p: argparse.ArgumentParser) -> None:
         "--workers", type=int, default=min(2, os.cpu_count() or 1), metavar="N",
         help="processes to spread the test cases over (default: min(2, CPUs))",
     )  # fmt: skip
-    p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
+    add_progress_argument(p, "--quiet")
 
 
 def _classification(p: argparse.ArgumentParser, n_train: int, n_test: int) -> None:
@@ -70,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
     Raises:
         LearnerError: bad arguments or data (printed by the dispatcher, exit status 2).
     """
-    progress = not args.quiet
+    progress = show_progress(args)
     files: list[str]
     if args.experiment == "lasa":
         lasa = experiments.run_lasa(

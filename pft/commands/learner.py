@@ -7,6 +7,7 @@ import logging
 from pathlib import Path
 
 from pft import bus
+from pft.commands.progress import add_progress_argument, show_progress
 from pft.commands.robot_arg import key_name
 from pft.recording.topics import add_record_argument, open_bus_recorder
 from pft.ros2.topics import add_ros2_arguments, ros2_from_args
@@ -25,9 +26,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="FILE.json",
         help="initial environment (default: wait for one on pft/<robot>/environment)",
     )
-    parser.add_argument(
-        "--no-progress", action="store_true", help="no progress bars (for services and logs)"
-    )
+    add_progress_argument(parser)
     parser.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
     bus.add_bus_arguments(parser)
     add_ros2_arguments(parser)
@@ -48,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
         robot=key_name(args.robot),
         label=args.label,
         environment=args.environment,
-        progress=not args.no_progress,
+        progress=show_progress(args),
         ros2=ros2_from_args(args),
     )
     if args.record is None:

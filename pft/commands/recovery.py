@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 from pft import recovery as harness
+from pft.commands.progress import add_progress_argument, show_progress
 from pft.commands.robot_arg import HELP, load_robot
 
 
@@ -39,7 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--check", action="store_true", help="exit 1 when a target of the harness is missed"
     )
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    add_progress_argument(parser)
 
 
 def _print_table(rows: list[list[object]]) -> None:
@@ -73,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
         desc=f"recovery {robot.name}",
         unit="trial",
         file=sys.stderr,
-        disable=bool(args.no_progress),
+        disable=not show_progress(args),
     )
 
     def progress(done: int, total: int) -> None:
