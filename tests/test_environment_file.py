@@ -102,6 +102,16 @@ REJECTED = [
     ("infinity", {"box": [1, float("inf")]}, "position[1] is inf"),
     ("huge integer", {"box": [10**400, 1]}, "position[0] is 1000"),
     ("unknown key", {"box": {"position": [1, 2], "color": "red"}}, "unknown key(s) ['color']"),
+    (
+        "misspelt key",
+        {"box": {"positon": [1, 2]}},
+        "entry 'box': unknown key(s) ['positon'] (did you mean 'position' for 'positon'?)",
+    ),
+    (
+        "another tool's key",
+        {"box": {"position": [1, 2, 3], "orientation": [1, 0, 0, 0]}},
+        "unknown key(s) ['orientation'] (did you mean 'quaternion' for 'orientation'?)",
+    ),
     ("missing position", {"box": {"yaw": 1.0}}, "entry 'box': missing 'position'"),
     ("position not an array", {"box": {"position": 3}}, "position must be an array"),
     (
@@ -206,8 +216,9 @@ def test_schema_file_agrees_with_reader():
     for obj in good:
         assert validator.is_valid(obj)
         environment_from_obj(obj)
+    assert validator.is_valid({})  # a motion without objects
+    assert environment_from_obj({}, allow_empty=True).positions == {}
     bad = [
-        {},
         {"effector": [1, 2]},
         {"my box": [1, 2]},
         {"box": [1]},

@@ -12,10 +12,14 @@ quaternions are (w, x, y, z) and normalised on reading. ``effector`` is not allo
 is not part of its environment). The same format is the Zenoh payload of
 ``pft/<robot>/environment``, the ``environment`` member of a tube, and the file given to
 ``pft learn``; ``learner/io/schemas/environment.schema.json`` describes it for other tools.
+``{}`` is the environment of a motion without objects (the readers take it with
+``allow_empty=True``). An unknown key in an entry is an error naming it and the nearest known
+key (``entry 'box': unknown key(s) ['positon'] (did you mean 'position' for 'positon'?)``).
 """
 
 from __future__ import annotations
 
+import difflib
 import json
 import math
 from pathlib import Path
@@ -35,6 +39,31 @@ DEFAULT_MAX_BYTES = 16 * 1024 * 1024
 """Largest environment payload accepted by default [bytes] (16 MiB)."""
 
 _ENTRY_KEYS = ("position", "yaw", "quaternion")
+
+
+_KEY_ALIASES = {
+    "orientation": "quaternion",
+    "rotation": "quaternion",
+    "quat": "quaternion",
+    "heading": "yaw",
+    "theta": "yaw",
+    "angle": "yaw",
+    "xyz": "position",
+    "pos": "position",
+}
+"""Words other tools use for an entry's keys, and the key meant."""
+
+
+def _nearest(unknown: list[str]) -> str:
+    """`` (did you mean 'position' for 'positon'?)`` for the first unknown key near a known one."""
+    for key in unknown:
+        close = _KEY_ALIASES.get(key.lower())
+        if close is None:
+            found = difflib.get_close_matches(key.lower(), _ENTRY_KEYS, n=1, cutoff=0.5)
+            close = found[0] if found else None
+        if close is not None:
+            return f" (did you mean {close!r} for {key!r}?)"
+    return ""
 
 
 def _is_number(value: object) -> bool:
@@ -112,8 +141,8 @@ def environment_from_obj(
             unknown = sorted(str(k) for k in entry if k not in _ENTRY_KEYS)
             if unknown:
                 raise EnvironmentFileError(
-                    f"{where}: unknown key(s) {clip_repr(unknown)}; an entry holds 'position' and "
-                    "at most one of 'yaw' and 'quaternion'"
+                    f"{where}: unknown key(s) {clip_repr(unknown)}{_nearest(unknown)}; an entry "
+                    "holds 'position' and at most one of 'yaw' and 'quaternion'"
                 )
             if "position" not in entry:
                 raise EnvironmentFileError(f"{where}: missing 'position'")
