@@ -12,6 +12,11 @@ environment, it makes the tube of the chosen motion (Algorithm 3) and puts it on
   payload, when present, is an environment: the answer is then the tube for that environment
   (the current one is not changed). Parameter ``label=NAME`` picks another motion label of the
   demonstration sets. Errors (no tube yet, unknown label, bad environment) are error replies.
+  An answer that costs a tube computation (a payload, or another label) is served at most
+  ``queries_per_environment`` times per environment (:data:`QUERIES_PER_ENVIRONMENT`); the
+  next ones get an error reply until a new environment arrives. Answers of the current tube
+  are not counted (they cost nothing to make: an executor that restarts always gets one).
+  A pending environment is taken before the next queued query, so queries cannot delay it.
 
 Payload bytes are those of :func:`learner.io.tube_file.tube_to_json`, encoding
 ``application/json;pft.tube/1``. The service declares the liveliness token
@@ -61,6 +66,12 @@ log = logging.getLogger("pft.learner")
 MARKER_EVERY: Final = 5
 """Steps between two covariance ellipsoids of the tube's markers."""
 
+QUERIES_PER_ENVIRONMENT: Final = 16
+"""Tube computations a service answers queries with per environment (the default)."""
+
+QUEUED_QUERIES: Final = 256
+"""Queries waiting to be served; beyond it the oldest is dropped (its querier gets no reply)."""
+
 
 class ServiceError(PftError):
     """The learner service cannot start or answer (no sets, unknown label, ...)."""
@@ -79,6 +90,8 @@ class LearnerSettings:
             ``pft/<robot>/environment``.
         progress: show progress bars on stderr while learning.
         ros2: publish the tube's markers on ROS 2, or None for pft's keys only.
+        queries_per_environment: query answers that make a tube (a payload or another
+            label) served per environment; the next get an error reply (>= 0).
     """
 
     demos: Path
@@ -87,6 +100,7 @@ class LearnerSettings:
     environment: Path | None = None
     progress: bool = True
     ros2: Ros2Settings | None = None
+    queries_per_environment: int = QUERIES_PER_ENVIRONMENT
 
 
 class MotionModels:
@@ -166,7 +180,7 @@ class _Inbox:
     def __init__(self) -> None:
         self._lock = threading.Lock()
         self._environment: bytes | None = None
-        self.queries: deque[zenoh.Query] = deque(maxlen=256)
+        self.queries: deque[zenoh.Query] = deque(maxlen=QUEUED_QUERIES)
         self.wake = threading.Event()
 
     def on_environment(self, sample: zenoh.Sample) -> None:
@@ -178,6 +192,11 @@ class _Inbox:
     def on_query(self, query: zenoh.Query) -> None:
         self.queries.append(query)
         self.wake.set()
+
+    def has_environment(self) -> bool:
+        """Whether an environment waits to be taken."""
+        with self._lock:
+            return self._environment is not None
 
     def take_environment(self) -> bytes | None:
         with self._lock:
@@ -211,6 +230,16 @@ class LearnerService:
         self.tube: Tube | None = None
         self.tube_bytes: bytes | None = None
         self.adaptations = 0
+        if settings.queries_per_environment < 0:
+            raise ServiceError(
+                "queries_per_environment: expected 0 or more, got "
+                f"{settings.queries_per_environment}"
+            )
+        self.computed_answers = 0
+        """Queries that asked for a tube computation since the current environment was taken
+        (also those whose computation failed)."""
+        self.refused_queries = 0
+        """Queries refused because the budget of the environment was spent (in total)."""
         self.last_error: str | None = None
         self.keys = bus.Keys(settings.robot)
         self.rejections = bus.RejectionLog(log)
@@ -228,6 +257,7 @@ class LearnerService:
         bus.check_payload_size("tube", len(data))
         self.environment, self.tube, self.tube_bytes = env, tube, data
         self.adaptations += 1
+        self.computed_answers = 0
         log.info(
             "tube %s for %s: %d steps of %.3f s, %d bytes, made in %.2f s",
             tube.id(),
@@ -263,11 +293,19 @@ class LearnerService:
                 tube possible.
         """
         wanted = self.label if label is None else label
+        if not payload and wanted == self.label:
+            if self.tube_bytes is None:
+                raise ServiceError("no tube yet: no environment has been received")
+            return self.tube_bytes
+        budget = self.settings.queries_per_environment
+        if self.computed_answers >= budget:
+            self.refused_queries += 1
+            raise ServiceError(
+                f"query refused: the {budget} tube computations of queries for this environment "
+                "are spent; ask again after the next environment"
+            )
+        self.computed_answers += 1
         if not payload:
-            if wanted == self.label:
-                if self.tube_bytes is None:
-                    raise ServiceError("no tube yet: no environment has been received")
-                return self.tube_bytes
             if self.environment is None:
                 raise ServiceError("no environment yet to make a tube for")
             return tube_to_json(self.models.tube(wanted, self.environment))
@@ -355,7 +393,8 @@ def run_learner(
                             recording.tube(tube)
                         if markers is not None and service.tube is not None:
                             markers.publish(service.tube)
-                while inbox.queries and not flag.is_set():
+                # one query at a time, and none while an environment waits: it comes first
+                while inbox.queries and not flag.is_set() and not inbox.has_environment():
                     _serve_query(service, keys.tube, inbox.queries.popleft())
                 service.rejections.flush()
                 inbox.wake.wait(0.1)
