@@ -17,7 +17,9 @@ from learner.errors import TubeError
 from learner.io.safe_json import ErrorFactory, clip_repr
 
 __all__ = [
+    "MAX_POSITION_STD",
     "MIN_EIGENVALUE_RATIO",
+    "MIN_POSITION_STD",
     "SYMMETRY_RTOL",
     "check_covariances",
     "regularize_covariances",
@@ -30,6 +32,17 @@ MIN_EIGENVALUE_RATIO = 1e-12
 """Conditioning floor of a tube covariance: its smallest eigenvalue must be > 0 and more than
 ``MIN_EIGENVALUE_RATIO`` times its largest (condition number below 10^12). Why an eigenvalue
 test and not a Cholesky factorisation: ``docs/learner.md`` (Covariances)."""
+
+
+MIN_POSITION_STD = 1e-4
+"""Absolute floor of a tube's position spread: every eigenvalue of a position covariance is at
+least ``MIN_POSITION_STD**2`` [m^2] (a standard deviation of 0.1 mm along every axis). Checked
+by :func:`check_covariances` with ``std_range`` where a tube is made and where it is read; the
+executor checks the same bounds (``executor.tube``)."""
+
+MAX_POSITION_STD = 1e3
+"""Absolute ceiling of a tube's position spread: every eigenvalue of a position covariance is at
+most ``MAX_POSITION_STD**2`` [m^2] (a standard deviation of 1 km)."""
 
 
 def regularize_covariances(cov: FloatArray, floor: float) -> FloatArray:
@@ -72,17 +85,27 @@ def regularize_covariances(cov: FloatArray, floor: float) -> FloatArray:
     return sym.reshape(c.shape)
 
 
-def check_covariances(cov: FloatArray, name: str, error: ErrorFactory = TubeError) -> None:
+def check_covariances(
+    cov: FloatArray,
+    name: str,
+    error: ErrorFactory = TubeError,
+    *,
+    std_range: tuple[float, float] | None = None,
+) -> None:
     """Check a stack of covariances: finite, symmetric, positive definite and well conditioned.
 
     A matrix passes when it is finite, ``max|C - C^T| <= SYMMETRY_RTOL * max|C|``, and its
     eigenvalues ``w_min <= ... <= w_max`` (of its lower triangle) satisfy ``w_min > 0`` and
-    ``w_min > MIN_EIGENVALUE_RATIO * w_max``.
+    ``w_min > MIN_EIGENVALUE_RATIO * w_max``, and, with ``std_range = (lo, hi)``,
+    ``lo**2 <= w_min`` and ``w_max <= hi**2``.
 
     Args:
         cov: covariances, shape (N, k, k).
         name: the field's name in messages, e.g. ``"covariance"``.
         error: makes the exception raised from its message (default :class:`TubeError`).
+        std_range: absolute bounds of the standard deviation along every axis, in the units of
+            the positions (a tube's: :data:`MIN_POSITION_STD`, :data:`MAX_POSITION_STD` [m]),
+            or None for no absolute bound.
 
     Raises:
         TubeError: (by default; else what ``error`` makes) naming ``name[step]`` and what is
@@ -121,4 +144,14 @@ def check_covariances(cov: FloatArray, name: str, error: ErrorFactory = TubeErro
         raise error(
             f"{name}[{k}] is nearly singular: its smallest eigenvalue {low[k]:.3g} is not above "
             f"{MIN_EIGENVALUE_RATIO:g} x its largest {high[k]:.3g}"
+        )
+    if std_range is None:
+        return
+    lo, hi = std_range
+    out = np.flatnonzero((low < lo * lo) | (high > hi * hi))
+    if out.size:
+        k = int(out[0])
+        raise error(
+            f"{name}[{k}] has standard deviations {math.sqrt(low[k]):.3g} to "
+            f"{math.sqrt(high[k]):.3g} m, outside the bounds [{lo:g}, {hi:g}] m"
         )

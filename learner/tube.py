@@ -24,7 +24,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from learner.covariance import SYMMETRY_RTOL, check_covariances
+from learner.covariance import (
+    MAX_POSITION_STD,
+    MIN_POSITION_STD,
+    SYMMETRY_RTOL,
+    check_covariances,
+)
 from learner.demonstration import Environment, FloatArray
 from learner.errors import EnvironmentFileError, TubeError
 from learner.io.environment_file import environment_from_obj, environment_to_obj
@@ -32,6 +37,11 @@ from learner.io.safe_json import clip_repr, finite_float, float_array
 
 SCHEMA = "pft.tube/1"
 """The value of the ``schema`` member of every tube JSON (:mod:`learner.io.tube_file`)."""
+
+MAX_STEPS = 10_000
+"""Most steps a tube may have (the schema's ``maxItems`` of ``mean``, ``covariance``,
+``contact``, ``key_steps`` and the orientation's arrays): 1,000 s at 0.1 s a step. It bounds
+the work a tube costs every reader, parsing and precomputing for execution included."""
 
 UNIT_QUATERNION_TOL = 1e-6
 """Largest accepted ``| |q| - 1 |`` of the quaternions of an orientation tube."""
@@ -90,9 +100,10 @@ class Tube:
         label: the motion label.
         dt: time per step [s], > 0.
         frame: the frame positions are expressed in, e.g. ``"world"``.
-        mean: tube centre, shape (N, d), N >= 2, d in {2, 3} [m].
+        mean: tube centre, shape (N, d), 2 <= N <= :data:`MAX_STEPS`, d in {2, 3} [m].
         covariance: position covariance per step, shape (N, d, d), symmetric positive
-            definite [m^2].
+            definite, standard deviations within [:data:`~learner.covariance.MIN_POSITION_STD`,
+            :data:`~learner.covariance.MAX_POSITION_STD`] [m^2].
         contact: 1 while the effector holds an object, shape (N,), int8.
         key_steps: 0-based step indices of the key times, strictly increasing, first 0, last
             N - 1.
@@ -158,6 +169,8 @@ class Tube:
                 f"mean has shape {mean.shape}, expected (N, d) with N >= 2 and d in {{2, 3}}"
             )
         n, d = mean.shape
+        if n > MAX_STEPS:
+            raise TubeError(f"mean has {n} steps, more than the limit of {MAX_STEPS}")
         finite = np.isfinite(mean).all(axis=1)
         if not finite.all():
             k = int(np.flatnonzero(~finite)[0])
@@ -165,7 +178,7 @@ class Tube:
         cov = float_array(self.covariance, "covariance", TubeError)
         if cov.shape != (n, d, d):
             raise TubeError(f"covariance has shape {cov.shape}, expected ({n}, {d}, {d})")
-        check_covariances(cov, "covariance")
+        check_covariances(cov, "covariance", std_range=(MIN_POSITION_STD, MAX_POSITION_STD))
         try:
             contact = np.array(self.contact)
         except (TypeError, ValueError) as exc:
@@ -398,6 +411,7 @@ def _check_orientation(ori: Any, n: int) -> None:
 
 
 __all__ = [
+    "MAX_STEPS",
     "UNIT_QUATERNION_TOL",
     "VARIABLE_KINDS",
     "VARIABLE_QUANTITIES",

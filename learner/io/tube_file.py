@@ -164,6 +164,9 @@ def _schema_error(obj: object, source: str) -> None:
     if error is None:
         return
     message = error.message
+    if error.validator == "maxItems" and isinstance(error.instance, list):
+        # jsonschema's message quotes the whole (long) array: say how long it is instead
+        message = f"{len(error.instance)} items, more than the limit of {error.validator_value}"
     if len(message) > _MAX_MESSAGE:
         message = message[:_MAX_MESSAGE] + " ..."
     raise TubeError(f"{source}: {error.json_path}: {message}")
