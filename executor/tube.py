@@ -9,6 +9,14 @@ points of the scene say where that object is.
 :class:`executor.errors.TubeInputError` naming the first defect; :class:`TubeData` holds
 read-only copies and the values the controller reads every tick (interpolated ellipsoids,
 Mahalanobis distances, the contact schedule, the mean's speed).
+
+A tube has at most :data:`MAX_STEPS` steps and its ellipsoids' standard deviations lie within
+[:data:`MIN_STD`, :data:`MAX_STD`] metres along every axis (the bounds of the ``pft.tube/1``
+schema, which the learner checks too): that bounds what a tube costs the executor, and keeps
+the MPC's tube rows (scaled by the inverse standard deviations) numbers OSQP can set up.
+:meth:`TubeData.precompute` computes everything the executor derives from a tube alone, so a
+daemon can do it off its control thread (or in another process: a :class:`TubeData` pickles
+with its precomputed values and comes back read-only).
 """
 
 from __future__ import annotations
@@ -35,6 +43,15 @@ TASK_DIM = 3
 
 TUBE_FRAMES = ("world",)
 """Tube frames the executor runs (the robot model's world frame)."""
+
+MAX_STEPS = 10_000
+"""Most steps of a tube the executor runs (the ``pft.tube/1`` schema's bound)."""
+
+MIN_STD = 1e-4
+"""Smallest standard deviation of a tube ellipsoid along any axis [m] (eigenvalue 1e-8 m^2)."""
+
+MAX_STD = 1e3
+"""Largest standard deviation of a tube ellipsoid along any axis [m] (eigenvalue 1e6 m^2)."""
 
 
 def nonfinite_indices(values: ArrayLike) -> list[int]:
@@ -107,6 +124,29 @@ class TubeData:
         return out
 
     @functools.cached_property
+    def precision(self) -> FloatArray:
+        """The inverse covariances [1/m^2], shape (n_steps, 3, 3), read-only."""
+        inv = np.asarray(np.linalg.inv(self.covariance), dtype=np.float64)
+        out: FloatArray = np.asarray(0.5 * (inv + np.swapaxes(inv, 1, 2)), dtype=np.float64)
+        out.setflags(write=False)
+        return out
+
+    def precompute(self) -> TubeData:
+        """Compute now every value derived from the tube alone; returns ``self``.
+
+        :attr:`sigma_min`, :attr:`speed` and :attr:`precision`: later reads are lookups.
+        """
+        _ = self.sigma_min, self.speed, self.precision
+        return self
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        """Unpickle: the arrays come back read-only, the precomputed values with them."""
+        self.__dict__.update(state)
+        for value in state.values():
+            if isinstance(value, np.ndarray):
+                value.setflags(write=False)
+
+    @functools.cached_property
     def speed(self) -> FloatArray:
         """Speed of the tube mean over each step [m/s], shape (n_steps - 1,)."""
         out: FloatArray = np.linalg.norm(np.diff(self.mean, axis=0), axis=1) / self.dt
@@ -153,23 +193,28 @@ class TubeData:
         return k
 
     def nearest_step(self, point: FloatArray) -> int:
-        """The step whose ellipsoid is nearest (Mahalanobis) to a point."""
+        """The step whose ellipsoid is nearest (Mahalanobis) to a point.
+
+        One pass over the steps with the inverse covariances of :attr:`precision`.
+        """
         e = point[None, :] - self.mean
-        d2 = np.einsum("ki,ki->k", e, np.linalg.solve(self.covariance, e[:, :, None])[:, :, 0])
+        d2 = np.einsum("ki,kij,kj->k", e, self.precision, e)
         return int(np.argmin(d2))
 
 
 def check_covariances(cov: FloatArray) -> None:
-    """Raise unless every covariance is symmetric positive definite.
+    """Raise unless every covariance is symmetric positive definite and within the bounds.
 
     Symmetric means ``max |C - C^T| <= 1e-9 max |C|``; positive definite, the smallest
-    eigenvalue of the symmetric part above 0.
+    eigenvalue of the symmetric part above 0; within the bounds, every eigenvalue in
+    ``[MIN_STD**2, MAX_STD**2]``.
 
     Args:
         cov: covariances, shape (n_steps, 3, 3), finite.
 
     Raises:
-        CovarianceError: naming the first offending step.
+        CovarianceError: naming the first step that is not symmetric positive definite.
+        TubeInputError: naming the first step whose standard deviations leave the bounds.
     """
     asym = np.abs(cov - np.swapaxes(cov, 1, 2)).max(axis=(1, 2))
     scale = np.maximum(np.abs(cov).max(axis=(1, 2)), 1e-300)
@@ -178,6 +223,13 @@ def check_covariances(cov: FloatArray) -> None:
     if bad_steps.size:
         k = int(bad_steps[0])
         raise CovarianceError(k, float(eig[k, 0]), float(asym[k]))
+    out = np.flatnonzero((eig[:, 0] < MIN_STD**2) | (eig[:, -1] > MAX_STD**2))
+    if out.size:
+        k = int(out[0])
+        raise TubeInputError(
+            f"tube covariance at step {k} has standard deviations {math.sqrt(eig[k, 0]):.3g} to "
+            f"{math.sqrt(eig[k, -1]):.3g} m, outside the bounds [{MIN_STD:g}, {MAX_STD:g}] m"
+        )
 
 
 def check_tube(tube: TubeSpec) -> TubeData:
@@ -194,11 +246,14 @@ def check_tube(tube: TubeSpec) -> TubeData:
         TubeShapeError: covariance or contact shapes do not match the mean.
         NonFiniteError: NaN or infinite numbers in the mean, covariance or dt.
         CovarianceError: a covariance that is not symmetric positive definite.
-        TubeInputError: an unsupported frame, fewer than 2 steps, or a bad dt.
+        TubeInputError: an unsupported frame, fewer than 2 or more than :data:`MAX_STEPS`
+            steps, standard deviations outside [:data:`MIN_STD`, :data:`MAX_STD`], or a bad dt.
     """
     mean = np.array(tube.mean, dtype=np.float64)
     if mean.ndim != 2 or mean.shape[0] < 2:
         raise TubeShapeError("mean", mean.shape, "(n_steps, 3) with n_steps >= 2")
+    if mean.shape[0] > MAX_STEPS:
+        raise TubeInputError(f"tube has {mean.shape[0]} steps, more than the limit of {MAX_STEPS}")
     if mean.shape[1] != TASK_DIM:
         raise TubeDimensionError(TASK_DIM, int(mean.shape[1]), mean.shape)
     n = mean.shape[0]
