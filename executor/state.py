@@ -3,8 +3,13 @@
 - :class:`RobotState`: the measured state, in Pinocchio's conventions (``q`` a configuration,
   ``v`` a tangent vector; for a floating base ``q`` starts with the base position and unit
   quaternion ``x, y, z, qx, qy, qz, qw`` and ``v`` with the base twist in the base frame).
-- :class:`Command`: joint targets for the robot's servos and the gripper.
+- :class:`Command`: joint targets for the robot's servos and the gripper, with the stamp of the
+  state it answers and, once a daemon sends it, its sequence number.
 - :class:`Status`: what the executor is doing and how well (mode, tube clock, distance, solver).
+
+:func:`check_state` checks a state's shapes and numbers against a robot; :func:`implausible`
+says whether a well-formed state is physically possible at all (:class:`StateBounds`), so a
+receiver can refuse a state no robot could be in before it acts on it.
 
 All three are frozen; arrays are copied to read-only float64 on construction, so nobody can
 change a state after the executor has checked it.
@@ -128,6 +133,91 @@ def check_state(
 
 
 @dataclass(frozen=True)
+class StateBounds:
+    """How far a measured state may lie beyond the robot's limits and still be believed.
+
+    A state beyond these bounds is not a robot's (a glitch, a unit error, a forged payload) and
+    is rejected by the daemon before it reaches the controller (:func:`implausible`).
+
+    Attributes:
+        position_margin: a joint may read at most this far beyond its position limits [rad or
+            m] (a servo overshoots its soft limit; its hard stop is near).
+        velocity_factor: a joint may move at most this multiple of its velocity limit (a push
+            may throw it past the limit, not by a factor).
+        workspace_radius: a floating base lies within this distance of the world origin [m].
+        base_speed: a floating base moves at most this fast [m/s].
+        base_rate: a floating base turns at most this fast [rad/s].
+    """
+
+    position_margin: float = 0.3
+    velocity_factor: float = 3.0
+    workspace_radius: float = 100.0
+    base_speed: float = 10.0
+    base_rate: float = 10.0
+
+
+def implausible(
+    state: RobotState,
+    limits: Any,
+    joint_q: slice,
+    joint_v: slice,
+    floating_base: bool,
+    bounds: StateBounds | None = None,
+) -> str | None:
+    """Why a well-formed state is not physically possible, or None when it is.
+
+    Args:
+        state: the state, of the robot's sizes and finite (:func:`check_state`'s checks).
+        limits: the joints' limits, ``q_min``, ``q_max``, ``v_max`` [rad, rad/s] of shape
+            (n_joints,) in the order of ``q[joint_q]`` (``robot.limits``).
+        joint_q: where the joints are in ``q`` (``robot.joint_slice_q``).
+        joint_v: where the joints are in ``v`` (``robot.joint_slice_v``).
+        floating_base: ``q`` starts with a base pose and ``v`` with a base twist.
+        bounds: the bounds (default :class:`StateBounds`).
+
+    Returns:
+        The first violation, naming the joint (by its index) or the base, the value and the
+        bound, e.g. ``"q[12] = 4.1 rad is 2.6 beyond its limits [-1.5, 1.5] (margin 0.3)"``.
+    """
+    b = bounds if bounds is not None else StateBounds()
+    q = np.asarray(state.q, dtype=np.float64)
+    v = np.asarray(state.v, dtype=np.float64)
+    qj, vj = q[joint_q], v[joint_v]
+    q_min, q_max = np.asarray(limits.q_min), np.asarray(limits.q_max)
+    beyond = np.maximum(q_min - qj, qj - q_max)
+    bad = np.flatnonzero(beyond > b.position_margin)
+    if bad.size:
+        k = int(bad[0])
+        return (
+            f"q[{joint_q.start + k}] = {qj[k]:.6g} is {beyond[k]:.3g} beyond its limits "
+            f"[{q_min[k]:.6g}, {q_max[k]:.6g}] (margin {b.position_margin:g})"
+        )
+    v_max = np.asarray(limits.v_max)
+    bad = np.flatnonzero(np.abs(vj) > b.velocity_factor * v_max)
+    if bad.size:
+        k = int(bad[0])
+        return (
+            f"v[{joint_v.start + k}] = {vj[k]:.6g} is beyond {b.velocity_factor:g} x its "
+            f"velocity limit {v_max[k]:.6g}"
+        )
+    if floating_base:
+        checks = (
+            (
+                "base position",
+                float(np.linalg.norm(q[:3])),
+                b.workspace_radius,
+                "m from the origin",
+            ),
+            ("base speed", float(np.linalg.norm(v[:3])), b.base_speed, "m/s"),
+            ("base turn rate", float(np.linalg.norm(v[3:6])), b.base_rate, "rad/s"),
+        )
+        for what, value, bound, unit in checks:
+            if value > bound:
+                return f"{what} {value:.6g} {unit} is beyond the bound {bound:g}"
+    return None
+
+
+@dataclass(frozen=True)
 class Command:
     """The executor's output for one tick.
 
@@ -138,18 +228,30 @@ class Command:
         v_target: joint velocity targets, shape (n_joints,) [rad/s]; always within the
             velocity limits.
         gripper_closed: True to close (or keep closed) the gripper.
+        seq: the sender's sequence number, from 1 up by one per command it sends; 0 for a
+            command no daemon has numbered (one made by the executor itself, or decoded from
+            an unnumbered ``pft.command/1`` payload).
+        epoch: the sender's run, a number drawn when it starts (so a restarted sender's
+            numbers do not collide with its last run's); 0 with ``seq`` 0.
     """
 
     stamp: float
     q_target: FloatArray
     v_target: FloatArray
     gripper_closed: bool
+    seq: int = 0
+    epoch: int = 0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "stamp", float(self.stamp))
         object.__setattr__(self, "q_target", _frozen_vector(self.q_target, "q_target"))
         object.__setattr__(self, "v_target", _frozen_vector(self.v_target, "v_target"))
         object.__setattr__(self, "gripper_closed", bool(self.gripper_closed))
+        for name in ("seq", "epoch"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
+                raise StateError(name, f"expected an integer >= 0, got {value!r}")
+            object.__setattr__(self, name, int(value))
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict (lists of floats)."""
@@ -158,6 +260,8 @@ class Command:
             "q_target": self.q_target.tolist(),
             "v_target": self.v_target.tolist(),
             "gripper_closed": self.gripper_closed,
+            "seq": self.seq,
+            "epoch": self.epoch,
         }
 
 

@@ -25,20 +25,24 @@ when the caller knows the robot, the vector lengths; a bad payload raises :class
 
 ATHLETE (nq 43, nv 42): 704 bytes.
 
-**Command** ``pft.command/1`` (``application/octet-stream;pft.command/1``)::
+**Command** ``pft.command/2`` (``application/octet-stream;pft.command/2``)::
 
     offset size type     field
     0      4    bytes    magic b"PFTc"
-    4      2    uint16   version (1)
-    6      2    uint16   reserved, 0
+    4      2    uint16   version (2)
+    6      2    uint16   n_joints
     8      8    float64  stamp [s] (of the state it answers)
-    16     2    uint16   n_joints
-    18     1    uint8    gripper_closed (0 or 1)
-    19     5    bytes    reserved, 0
-    24     8*n  float64  q_target [rad], in the order of robot.limits.names
+    16     8    uint64   seq: the sender's sequence number (1, 2, ...; 0: unnumbered)
+    24     4    uint32   epoch: the sender's run (drawn at its start; 0 with seq 0)
+    28     1    uint8    gripper_closed (0 or 1)
+    29     3    bytes    reserved, 0
+    32     8*n  float64  q_target [rad], in the order of robot.limits.names
     ..     8*n  float64  v_target [rad/s]
 
-ATHLETE (36 joints): 600 bytes.
+ATHLETE (36 joints): 608 bytes. The sequence number and epoch let a robot refuse a replayed or
+reordered command (:mod:`pft.services.robot`). Version 1 (no ``seq``/``epoch``: ``n_joints``
+at 16, ``gripper_closed`` at 18, the arrays at 24) is still decoded, as an unnumbered command
+(``seq`` 0), which a robot does not apply.
 
 **Status** ``pft.status/1`` (``application/json;pft.status/1``): a JSON object with
 ``"schema": "pft.status/1"`` and the fields of :class:`executor.state.Status` (``stamp`` [s],
@@ -69,7 +73,7 @@ from learner.io.safe_json import clip_repr, finite_float, load_json
 from pft.errors import PftError
 
 STATE_SCHEMA: Final = "pft.state/1"
-COMMAND_SCHEMA: Final = "pft.command/1"
+COMMAND_SCHEMA: Final = "pft.command/2"
 STATUS_SCHEMA: Final = "pft.status/1"
 
 STATE_ENCODING: Final = f"application/octet-stream;{STATE_SCHEMA}"
@@ -84,13 +88,22 @@ STATUS_MAX_BYTES: Final = 1024 * 1024
 executor's own statuses are about 300 bytes plus their daemon facts)."""
 
 VERSION: Final = 1
+"""Version of the state layout."""
+COMMAND_VERSION: Final = 2
+"""Version of the command layout this writer writes (version 1 is still read)."""
 STATE_MAGIC: Final = b"PFTs"
 COMMAND_MAGIC: Final = b"PFTc"
 
 _STATE_HEAD = struct.Struct("<4sHHdHHI")
-_COMMAND_HEAD = struct.Struct("<4sHHdHB5s")
+_COMMAND_HEAD_V1 = struct.Struct("<4sHHdHB5s")
+_COMMAND_HEAD = struct.Struct("<4sHHdQIB3s")
 HEADER_SIZE: Final = 24
-"""Bytes before the arrays, in both binary layouts."""
+"""Bytes before the arrays of a state (and of a version-1 command). In both layouts the stamp
+is the float64 at offset 8."""
+COMMAND_HEADER_SIZE: Final = 32
+"""Bytes before the arrays of a ``pft.command/2`` command."""
+SEQ_MAX: Final = 2**64 - 1
+EPOCH_MAX: Final = 2**32 - 1
 
 _F64 = np.dtype("<f8")
 
@@ -121,14 +134,27 @@ def _check_finite(what: str, name: str, arr: FloatArray) -> None:
         raise CodecError(what, name, f"NaN or infinite at indices {bad}")
 
 
-def _head(what: str, data: bytes, magic: bytes, head: struct.Struct) -> tuple[Any, ...]:
+def _head(
+    what: str,
+    data: bytes,
+    magic: bytes,
+    heads: Mapping[int, struct.Struct],
+) -> tuple[Any, ...]:
+    """The header's fields, of the layout of its version (``heads``: version -> layout)."""
     if len(data) < HEADER_SIZE:
         raise CodecError(what, "length", f"{len(data)} bytes, shorter than the header")
+    found, version = struct.unpack_from("<4sH", data)
+    if found != magic:
+        raise CodecError(what, "magic", f"{found!r}, expected {magic!r}")
+    if version not in heads:
+        known = " and ".join(str(v) for v in sorted(heads))
+        raise CodecError(what, "version", f"{version}, this reader knows {known}")
+    head = heads[version]
+    if len(data) < head.size:
+        raise CodecError(
+            what, "length", f"{len(data)} bytes, shorter than the version-{version} header"
+        )
     fields = head.unpack_from(data)
-    if fields[0] != magic:
-        raise CodecError(what, "magic", f"{fields[0]!r}, expected {magic!r}")
-    if fields[1] != VERSION:
-        raise CodecError(what, "version", f"{fields[1]}, this reader knows {VERSION}")
     if not math.isfinite(fields[3]):
         raise CodecError(what, "stamp", f"{fields[3]} is not finite")
     return tuple(fields)
@@ -177,7 +203,7 @@ def decode_state(
         CodecError: wrong magic, version, length, sizes, or a non-finite number.
     """
     data = _as_bytes(payload)
-    _, _, _, stamp, n_q, n_v, _ = _head("state", data, STATE_MAGIC, _STATE_HEAD)
+    _, _, _, stamp, n_q, n_v, _ = _head("state", data, STATE_MAGIC, {VERSION: _STATE_HEAD})
     expected = HEADER_SIZE + 8 * (n_q + n_v)
     if len(data) != expected:
         raise CodecError(
@@ -195,10 +221,11 @@ def decode_state(
 
 
 def encode_command(command: Command) -> bytes:
-    """Encode a command as ``pft.command/1`` bytes (layout in the module docstring).
+    """Encode a command as ``pft.command/2`` bytes (layout in the module docstring).
 
     Raises:
-        CodecError: a value is not finite, or ``q_target`` and ``v_target`` differ in length.
+        CodecError: a value is not finite, ``q_target`` and ``v_target`` differ in length, or
+            ``seq`` or ``epoch`` does not fit its field.
     """
     if not math.isfinite(command.stamp):
         raise CodecError("command", "stamp", f"{command.stamp} is not finite")
@@ -208,29 +235,56 @@ def encode_command(command: Command) -> bytes:
         raise CodecError(
             "command", "v_target", f"has {v.shape[0]} entries, q_target has {q.shape[0]}"
         )
+    if not 0 <= command.seq <= SEQ_MAX:
+        raise CodecError("command", "seq", f"{command.seq} does not fit 64 bits")
+    if not 0 <= command.epoch <= EPOCH_MAX:
+        raise CodecError("command", "epoch", f"{command.epoch} does not fit 32 bits")
     head = _COMMAND_HEAD.pack(
-        COMMAND_MAGIC, VERSION, 0, command.stamp, q.shape[0], int(command.gripper_closed), b""
+        COMMAND_MAGIC,
+        COMMAND_VERSION,
+        q.shape[0],
+        command.stamp,
+        command.seq,
+        command.epoch,
+        int(command.gripper_closed),
+        b"",
     )
     return head + q.tobytes() + v.tobytes()
 
 
 def decode_command(payload: bytes | bytearray | memoryview, n_joints: int | None = None) -> Command:
-    """Decode ``pft.command/1`` bytes.
+    """Decode ``pft.command/2`` bytes (or ``pft.command/1``, as an unnumbered command).
 
     Args:
         payload: the bytes.
         n_joints: expected number of joints, or None to accept any.
 
     Returns:
-        The command, ``q_target`` and ``v_target`` of shape (n_joints,).
+        The command, ``q_target`` and ``v_target`` of shape (n_joints,); ``seq`` and
+        ``epoch`` 0 for version 1.
 
     Raises:
-        CodecError: wrong magic, version, length, joint count, gripper byte or a non-finite
+        CodecError: wrong magic, version, length, joint count, gripper byte, a non-zero
+            reserved byte, ``seq`` 0 with an ``epoch`` (or the reverse), or a non-finite
             number.
     """
     data = _as_bytes(payload)
-    _, _, _, stamp, n, gripper, _ = _head("command", data, COMMAND_MAGIC, _COMMAND_HEAD)
-    expected = HEADER_SIZE + 16 * n
+    heads = {1: _COMMAND_HEAD_V1, COMMAND_VERSION: _COMMAND_HEAD}
+    fields = _head("command", data, COMMAND_MAGIC, heads)
+    seq = epoch = 0
+    if fields[1] == 1:
+        _, _, _, stamp, n, gripper, _ = fields
+        offset = HEADER_SIZE
+    else:
+        _, _, n, stamp, seq, epoch, gripper, reserved = fields
+        offset = COMMAND_HEADER_SIZE
+        if reserved != b"\0\0\0":
+            raise CodecError("command", "reserved", f"{reserved!r}, expected zero bytes")
+        if (seq == 0) != (epoch == 0):
+            raise CodecError(
+                "command", "seq", f"seq {seq} with epoch {epoch}: both are 0 or neither"
+            )
+    expected = offset + 16 * n
     if len(data) != expected:
         raise CodecError(
             "command", "length", f"{len(data)} bytes, expected {expected} for {n} joints"
@@ -239,11 +293,13 @@ def decode_command(payload: bytes | bytearray | memoryview, n_joints: int | None
         raise CodecError("command", "q_target", f"has {n} joints, the robot has {n_joints}")
     if gripper not in (0, 1):
         raise CodecError("command", "gripper_closed", f"byte {gripper}, expected 0 or 1")
-    q = np.frombuffer(data, dtype=_F64, count=n, offset=HEADER_SIZE)
-    v = np.frombuffer(data, dtype=_F64, count=n, offset=HEADER_SIZE + 8 * n)
+    q = np.frombuffer(data, dtype=_F64, count=n, offset=offset)
+    v = np.frombuffer(data, dtype=_F64, count=n, offset=offset + 8 * n)
     _check_finite("command", "q_target", q)
     _check_finite("command", "v_target", v)
-    return Command(stamp=stamp, q_target=q, v_target=v, gripper_closed=bool(gripper))
+    return Command(
+        stamp=stamp, q_target=q, v_target=v, gripper_closed=bool(gripper), seq=seq, epoch=epoch
+    )
 
 
 @dataclass(frozen=True)

@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from executor.errors import StateError
 from executor.state import Command, RobotState, Status
 from pft import codec
 from pft.errors import PftError
@@ -62,17 +63,38 @@ def test_state_round_trip_and_size_of_athlete():
 
 def test_command_round_trip_and_layout():
     cmd = Command(
-        stamp=3.0, q_target=np.linspace(-1, 1, 36), v_target=np.full(36, 0.1), gripper_closed=True
+        stamp=3.0,
+        q_target=np.linspace(-1, 1, 36),
+        v_target=np.full(36, 0.1),
+        gripper_closed=True,
+        seq=2**40 + 7,
+        epoch=0xDEADBEEF,
     )
     data = codec.encode_command(cmd)
-    assert len(data) == 600
-    assert data[:4] == b"PFTc" and data[18] == 1
+    assert len(data) == 608
+    assert data[:4] == b"PFTc" and struct.unpack_from("<HH", data, 4) == (2, 36)
+    assert struct.unpack_from("<dQIB", data, 8) == (3.0, 2**40 + 7, 0xDEADBEEF, 1)
     back = codec.decode_command(data, n_joints=36)
     assert back.gripper_closed is True and back.stamp == 3.0
+    assert (back.seq, back.epoch) == (2**40 + 7, 0xDEADBEEF)
     np.testing.assert_array_equal(back.q_target, cmd.q_target)
     np.testing.assert_array_equal(back.v_target, cmd.v_target)
     open_cmd = Command(stamp=0.0, q_target=[0.0], v_target=[0.0], gripper_closed=False)
-    assert codec.decode_command(codec.encode_command(open_cmd)).gripper_closed is False
+    back = codec.decode_command(codec.encode_command(open_cmd))
+    assert back.gripper_closed is False and (back.seq, back.epoch) == (0, 0)
+
+
+def test_version_1_commands_are_decoded_unnumbered():
+    q, v = np.linspace(-1, 1, 36), np.full(36, 0.1)
+    head = struct.pack("<4sHHdHB5s", b"PFTc", 1, 0, 3.0, 36, 1, bytes(5))
+    data = head + q.tobytes() + v.tobytes()
+    assert len(data) == 600
+    back = codec.decode_command(data, n_joints=36)
+    assert (back.stamp, back.gripper_closed, back.seq, back.epoch) == (3.0, True, 0, 0)
+    np.testing.assert_array_equal(back.q_target, q)
+    np.testing.assert_array_equal(back.v_target, v)
+    with pytest.raises(codec.CodecError, match="version: 3, this reader knows 1 and 2"):
+        codec.decode_command(data[:4] + struct.pack("<H", 3) + data[6:])
 
 
 @pytest.mark.parametrize(
@@ -120,9 +142,17 @@ def test_bad_commands():
     data = codec.encode_command(cmd)
     with pytest.raises(codec.CodecError, match="has 3 joints, the robot has 36"):
         codec.decode_command(data, n_joints=36)
-    bad = data[:18] + b"\x07" + data[19:]
+    bad = data[:28] + b"\x07" + data[29:]
     with pytest.raises(codec.CodecError, match="byte 7, expected 0 or 1"):
         codec.decode_command(bad)
+    with pytest.raises(codec.CodecError, match=r"reserved: .*expected zero bytes"):
+        codec.decode_command(data[:30] + b"\x01" + data[31:])
+    with pytest.raises(codec.CodecError, match="seq 5 with epoch 0: both are 0 or neither"):
+        codec.decode_command(data[:16] + struct.pack("<Q", 5) + data[24:])
+    with pytest.raises(codec.CodecError, match="length: 30 bytes, shorter than the version-2"):
+        codec.decode_command(data[:30])
+    with pytest.raises(StateError, match="seq"):
+        Command(stamp=0.0, q_target=[0.0], v_target=[0.0], gripper_closed=False, seq=-1)
     with pytest.raises(codec.CodecError, match="v_target: has 2 entries, q_target has 3"):
         codec.encode_command(
             Command(stamp=0.0, q_target=np.zeros(3), v_target=np.zeros(2), gripper_closed=False)

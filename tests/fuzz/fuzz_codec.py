@@ -70,7 +70,9 @@ def codec_names_where(payload: str) -> Callable[[Exception, Case, Path], bool]:
 def binary_mutations(
     docs: st.SearchStrategy[Doc], magic: bytes, command: bool
 ) -> dict[str, st.SearchStrategy[Case]]:
-    """Mutations of a ``pft.state/1`` or ``pft.command/1`` payload (layout in pft.codec)."""
+    """Mutations of a ``pft.state/1`` or ``pft.command/2`` payload (layout in pft.codec)."""
+    version = codec.COMMAND_VERSION if command else codec.VERSION
+    header = codec.COMMAND_HEADER_SIZE if command else codec.HEADER_SIZE
 
     def plain(doc: Doc) -> dict[str, Any]:
         return {k: v for k, v in doc.kwargs.items() if k != "container"}
@@ -96,14 +98,14 @@ def binary_mutations(
             data[0:4] = other
             note = f"magic {other!r}"
         else:
-            version = draw(st.integers(0, 0xFFFF).filter(lambda v: v != codec.VERSION))
-            data[4:6] = struct.pack("<H", version)
-            note = f"version {version}"
+            other_version = draw(st.integers(0, 0xFFFF).filter(lambda v: v != version))
+            data[4:6] = struct.pack("<H", other_version)
+            note = f"version {other_version}"
         return Case("unknown_schema", bytes(data), "invalid", note=note, kwargs=plain(doc))
 
     def bad_sizes(draw: st.DrawFn, doc: Doc) -> Case:
         data = bytearray(doc.payload)
-        offset = 16 if command else draw(st.sampled_from([16, 18]))
+        offset = 6 if command else draw(st.sampled_from([16, 18]))
         old = struct.unpack_from("<H", data, offset)[0]
         new = draw(st.integers(0, 0xFFFF).filter(lambda v: v != old))
         struct.pack_into("<H", data, offset, new)
@@ -113,7 +115,7 @@ def binary_mutations(
     def non_finite(draw: st.DrawFn, doc: Doc) -> Case:
         count = doc.obj["nq"] + doc.obj["nv"]
         slot = draw(st.integers(-1, count - 1))
-        offset = 8 if slot < 0 else codec.HEADER_SIZE + 8 * slot
+        offset = 8 if slot < 0 else header + 8 * slot
         bits = draw(st.sampled_from(NAN_PATTERNS))
         data = bytearray(doc.payload)
         struct.pack_into("<Q", data, offset, bits)
@@ -149,12 +151,12 @@ def binary_mutations(
     def random_bytes(draw: st.DrawFn, doc: Doc) -> Case:
         data = draw(st.binary(max_size=1024))
         if draw(st.booleans()):
-            data = magic + struct.pack("<H", codec.VERSION) + data
+            data = magic + struct.pack("<H", version) + data
         return Case("random_bytes", data, "any", note="random bytes")
 
     def reserved(draw: st.DrawFn, doc: Doc) -> Case:
         data = bytearray(doc.payload)
-        slots = [6, 7, 19, 20, 21, 22, 23] if command else [6, 7, 20, 21, 22, 23]
+        slots = [29, 30, 31] if command else [6, 7, 20, 21, 22, 23]
         at = draw(st.sampled_from(slots))
         data[at] = draw(st.integers(1, 255))
         return Case("reserved_bytes", bytes(data), "any", note=f"byte {at} = {data[at]}")
@@ -175,8 +177,28 @@ def binary_mutations(
 
         def gripper(draw: st.DrawFn, doc: Doc) -> Case:
             data = bytearray(doc.payload)
-            data[18] = draw(st.integers(2, 255))
-            return Case("bad_gripper", bytes(data), "invalid", note=f"gripper byte {data[18]}")
+            data[28] = draw(st.integers(2, 255))
+            return Case("bad_gripper", bytes(data), "invalid", note=f"gripper byte {data[28]}")
+
+        def sequence(draw: st.DrawFn, doc: Doc) -> Case:
+            # seq and epoch are both 0 (unnumbered) or both non-zero: break that, or set any
+            # pair (valid when it keeps the rule)
+            data = bytearray(doc.payload)
+            seq, epoch = struct.unpack_from("<QI", data, 16)
+            if draw(st.booleans()):
+                if seq and epoch:
+                    seq, epoch = draw(st.sampled_from([(0, epoch), (seq, 0)]))
+                else:
+                    lone_seq = (draw(st.integers(1, 2**64 - 1)), 0)
+                    lone_epoch = (0, draw(st.integers(1, 2**32 - 1)))
+                    seq, epoch = draw(st.sampled_from([lone_seq, lone_epoch]))
+                expect = "invalid"
+            else:
+                seq, epoch = draw(st.integers(0, 2**64 - 1)), draw(st.integers(0, 2**32 - 1))
+                expect = "any"
+            struct.pack_into("<QI", data, 16, seq, epoch)
+            return Case("sequence", bytes(data), expect, note=f"seq {seq}, epoch {epoch}")
 
         out["bad_gripper"] = from_docs(docs, gripper)
+        out["sequence"] = from_docs(docs, sequence)
     return out

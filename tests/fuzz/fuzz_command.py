@@ -1,8 +1,9 @@
-"""Fuzzing of the command decoder, :func:`pft.codec.decode_command` (``pft.command/1``).
+"""Fuzzing of the command decoder, :func:`pft.codec.decode_command` (``pft.command/2``).
 
-Valid payloads are commands of up to 48 joints, in any buffer type, decoded with or without
-the robot's joint count; the mutations are those of the binary layout (:mod:`fuzz_codec`),
-plus a gripper byte other than 0 or 1.
+Valid payloads are commands of up to 48 joints, numbered (any ``seq`` and ``epoch`` >= 1) or
+not (both 0), in any buffer type, decoded with or without the robot's joint count; the
+mutations are those of the binary layout (:mod:`fuzz_codec`), plus a gripper byte other than
+0 or 1 and a sequence number without an epoch (or the reverse).
 """
 
 from __future__ import annotations
@@ -31,11 +32,14 @@ from pft.errors import PftError
 def command_docs(draw: st.DrawFn) -> Doc:
     """A valid command payload (up to 48 joints), with or without the robot's joint count."""
     n = draw(st.integers(0, 48))
+    numbered = draw(st.booleans())
     command = Command(
         stamp=draw(finite),
         q_target=draw(float_arrays((n,))),
         v_target=draw(float_arrays((n,))),
         gripper_closed=draw(st.booleans()),
+        seq=draw(st.integers(1, 2**64 - 1)) if numbered else 0,
+        epoch=draw(st.integers(1, 2**32 - 1)) if numbered else 0,
     )
     kwargs: dict[str, Any] = {"container": draw(st.sampled_from(CONTAINERS))}
     if draw(st.booleans()):
@@ -52,6 +56,7 @@ def same_command(result: object, case: Case) -> bool:
         and same_bits(result.q_target, e.q_target)
         and same_bits(result.v_target, e.v_target)
         and result.gripper_closed == e.gripper_closed
+        and (result.seq, result.epoch) == (e.seq, e.epoch)
     )
 
 
