@@ -1,178 +1,541 @@
 """The secured deployment of deploy/secure: mutual TLS and access control, with real sessions.
 
-The router runs with deploy/secure/router.json5 as written (certificate paths pointed at
-certificates that deploy/secure/make-certs.sh makes for the test), listening on loopback.
+Certificates come from deploy/secure/make-certs.sh (two robots, ``athlete`` and ``ur5``), the
+clients use deploy/secure/ROLE.json5 as written (certificate paths pointed at the test's), and
+the router runs the configuration of ``pft acl`` for both robots (tests/test_acl.py checks that
+the committed router files are that generator's output; one test here runs the committed
+``router.json5`` itself). Every grant of :data:`pft.bus.acl.GRANTS` has a test that its message
+reaches its peers from an authorised session and from no other: every other role of the same
+robot and every role of the other robot is refused. Absence is checked after the authorised
+message (sent after the refused ones) has arrived, and a grace period more.
 """
+
+from __future__ import annotations
 
 import contextlib
 import subprocess
 import threading
 import time
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import pytest
+import zenoh
 
 from pft import bus
+from pft.bus import acl
 
 DEPLOY = Path(__file__).resolve().parents[2] / "deploy" / "secure"
+ROBOTS = ("athlete", "ur5")
+ROBOT, OTHER = ROBOTS
+GRACE = 0.5
+"""How long after the authorised message a refused one would have had to arrive [s]."""
+WAIT = 10.0
+"""How long an authorised message may take to arrive [s] (a loaded machine)."""
 
 
 @pytest.fixture(scope="module")
-def secure(tmp_path_factory):
-    """(certificate dir, config dir) for the test deployment."""
-    root = tmp_path_factory.mktemp("secure")
-    certs = root / "certs"
-    subprocess.run(["bash", str(DEPLOY / "make-certs.sh"), str(certs)], check=True)
-    configs = root / "configs"
-    configs.mkdir()
-    for path in DEPLOY.glob("*.json5"):
-        text = path.read_text().replace("/etc/pft/certs", str(certs))
-        (configs / path.name).write_text(text)
-    # a second, foreign CA with a certificate named like the learner
-    foreign = root / "foreign"
-    subprocess.run(["bash", str(DEPLOY / "make-certs.sh"), str(foreign)], check=True)
-    text = (DEPLOY / "learner.json5").read_text().replace("/etc/pft/certs", str(foreign))
-    text = text.replace(f"{foreign}/ca.pem", f"{certs}/ca.pem")
-    (configs / "impostor.json5").write_text(text)
-    return certs, configs
+def certs(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The test deployment's certificates: router/ and one folder per robot."""
+    root = tmp_path_factory.mktemp("secure") / "certs"
+    argv = ["bash", str(DEPLOY / "make-certs.sh"), str(root)]
+    for robot in ROBOTS:
+        argv += ["--robot", robot]
+    subprocess.run(argv, check=True, capture_output=True)
+    return root
 
 
-@pytest.fixture
-def router(secure):
-    _, configs = secure
-    port = bus.free_tcp_port()
-    opts = bus.BusOptions(config_file=configs / "router.json5", listen=(f"tls/127.0.0.1:{port}",))
-    with bus.open_session(opts):
-        yield port
+@dataclass
+class Deployment:
+    """A running router (its ``port``) and the client configurations of every role and robot."""
 
+    port: int
+    configs: Path
+    certs: Path
 
-def client(configs: Path, role: str, port: int) -> bus.BusOptions:
-    return bus.BusOptions(
-        config_file=configs / f"{role}.json5",
-        connect=(f"tls/localhost:{port}",),
-        connect_timeout=0,
-    )
+    def options(self, role: str, robot: str = ROBOT) -> bus.BusOptions:
+        """The bus options of ``role`` of ``robot``: deploy/secure/ROLE.json5, its certificate."""
+        path = self.configs / f"{role}.{robot}.json5"
+        if not path.exists():
+            text = (DEPLOY / f"{role}.json5").read_text()
+            path.write_text(text.replace("/etc/pft/certs", str(self.certs / robot)))
+        return bus.BusOptions(
+            config_file=path, connect=(f"tls/localhost:{self.port}",), connect_timeout=0
+        )
+
+    @contextlib.contextmanager
+    def sessions(self, *peers: tuple[str, str]) -> Iterator[list[zenoh.Session]]:
+        """An open session for each (role, robot), closed at the end."""
+        with contextlib.ExitStack() as stack:
+            yield [stack.enter_context(bus.open_session(self.options(*p))) for p in peers]
 
 
 @contextlib.contextmanager
-def clients(secure, port, *roles):
-    """An open session of each role (its deploy/secure configuration), closed at the end."""
-    _, configs = secure
-    with contextlib.ExitStack() as stack:
-        yield [stack.enter_context(bus.open_session(client(configs, r, port))) for r in roles]
+def deployment(certs: Path, configs: Path, router_text: str) -> Iterator[Deployment]:
+    """The router of ``router_text`` (certificates of ``certs``) on a free loopback port."""
+    configs.mkdir(parents=True, exist_ok=True)
+    port = bus.free_tcp_port()
+    path = configs / "router.json5"
+    path.write_text(router_text)
+    opts = bus.BusOptions(config_file=path, listen=(f"tls/127.0.0.1:{port}",))
+    with bus.open_session(opts):
+        yield Deployment(port, configs, certs)
+
+
+def _router(test_rig: bool, certs: Path) -> str:
+    return acl.render_router(ROBOTS, test_rig=test_rig, certs=str(certs / "router"))
+
+
+@pytest.fixture(scope="module")
+def production(certs: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Deployment]:
+    """The production rule set of both robots."""
+    configs = tmp_path_factory.mktemp("production")
+    with deployment(certs, configs, _router(False, certs)) as opened:
+        yield opened
+
+
+@pytest.fixture(scope="module")
+def test_rig(certs: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Deployment]:
+    """The test-rig rule set of both robots."""
+    configs = tmp_path_factory.mktemp("test_rig")
+    with deployment(certs, configs, _router(True, certs)) as opened:
+        yield opened
 
 
 class Inbox:
-    """Collects (key, payload) of every sample on pft/**; never blocks in the callback."""
+    """Payloads arriving at one session on one key; the callback only appends."""
 
-    def __init__(self, session):
-        self.items = []
+    def __init__(self, session: zenoh.Session, key: str, liveliness: bool = False) -> None:
+        self.items: list[bytes | str] = []
         self.lock = threading.Lock()
-        self.sub = session.declare_subscriber("pft/**", self._on)
+        if liveliness:
+            self.sub = session.liveliness().declare_subscriber(key, self._on, history=True)
+        else:
+            self.sub = session.declare_subscriber(key, self._on)
 
-    def _on(self, sample):
+    def _on(self, sample: zenoh.Sample) -> None:
+        item = sample.payload.to_bytes() or str(sample.key_expr)
         with self.lock:
-            self.items.append((str(sample.key_expr), sample.payload.to_bytes()))
+            self.items.append(item)
 
-    def wait_for(self, item, timeout=5.0):
+    def got(self) -> list[bytes | str]:
+        with self.lock:
+            return list(self.items)
+
+    def wait_for(self, item: bytes | str, timeout: float = WAIT) -> None:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            with self.lock:
-                if item in self.items:
-                    return list(self.items)
+            if item in self.got():
+                return
             time.sleep(0.02)
-        raise AssertionError(f"{item} not received; got {self.items}")
+        raise AssertionError(f"{item!r} did not arrive; got {self.got()}")
 
 
-ALLOWED = {
-    "tube": "learner",
-    "command": "executor",
-    "status": "executor",
-    "state": "robot",
-    "environment": "operator",
-    "disturb": "operator",
-    "sim": "robot",
-}
-MARKER = {"learner": "tube", "executor": "status", "robot": "state", "operator": "environment"}
+# ---- who may do what, from the generator's own table
 
 
-def test_only_authorised_roles_publish(secure, router):
-    roles = ["learner", "executor", "robot", "operator"]
-    # the last operator is an observer that never puts, so nothing reaches it by local delivery
-    with clients(secure, router, *roles, "operator") as opened:
-        *publishers, observer = opened
-        sessions = dict(zip(roles, publishers, strict=True))
-        inbox = Inbox(observer)
-        time.sleep(0.5)
-        for role, session in sessions.items():
-            for topic in ALLOWED:
-                session.put(f"pft/athlete/{topic}", f"{topic} from {role}".encode())
-            session.put("outside/pft", f"outside from {role}".encode())
-            # a link keeps order: once the marker (a put this role may make) has arrived,
-            # every earlier put of the same session would have arrived had it passed
-            session.put(f"pft/athlete/{MARKER[role]}", f"marker from {role}".encode())
-        for role in roles:
-            got = inbox.wait_for((f"pft/athlete/{MARKER[role]}", f"marker from {role}".encode()))
-        received = {(k.rsplit("/", 1)[-1], p.decode()) for k, p in got}
-        expected = {(t, f"{t} from {r}") for t, r in ALLOWED.items()}
-        expected |= {(MARKER[r], f"marker from {r}") for r in roles}
-        assert received == expected
+def holders(message: str, key: str, test_rig: bool) -> list[str]:
+    """The roles of ROBOT whose grants allow ``message`` on ``key`` (a concrete key)."""
+    out = []
+    for role, grants in acl.GRANTS.items():
+        for g in grants:
+            if g.test_rig and not test_rig:
+                continue
+            keys = [zenoh.KeyExpr(k.format(robot=ROBOT)) for k in g.keys]
+            if message in g.messages and any(k.includes(zenoh.KeyExpr(key)) for k in keys):
+                out.append(role)
+                break
+    return out
 
 
-def test_authorised_tube_reaches_the_executor(secure, router):
-    with clients(secure, router, "learner", "executor", "robot") as (learner, executor, robot):
-        at_executor = Inbox(executor)
-        at_robot = Inbox(robot)
-        time.sleep(0.5)
-        robot.put("pft/athlete/tube", b"tube from robot")
-        robot.put("pft/athlete/state", b"state from robot")
-        learner.put("pft/athlete/tube", b"tube from learner")
-        at_executor.wait_for(("pft/athlete/state", b"state from robot"))
-        got = at_executor.wait_for(("pft/athlete/tube", b"tube from learner"))
-        assert [p for k, p in got if k.endswith("/tube")] == [b"tube from learner"]
-        executor.put("pft/athlete/command", b"command from executor")
-        at_robot.wait_for(("pft/athlete/command", b"command from executor"))
+def refused(message: str, key: str, test_rig: bool) -> list[tuple[str, str]]:
+    """Every (role, robot) that may not send ``message`` on ``key``."""
+    allowed = holders(message, key, test_rig)
+    peers = [(role, OTHER) for role in acl.ACL_ROLES]
+    return [(role, ROBOT) for role in acl.ACL_ROLES if role not in allowed] + peers
 
 
-def test_liveliness_passes_the_access_control(secure, router):
-    with clients(secure, router, "learner", "operator") as (learner, operator):
-        token = learner.liveliness().declare_token(bus.Keys("athlete").alive("learner"))
-        assert bus.wait_alive(operator, "athlete", ["learner"], timeout=5.0) == set()
+def nothing(peers: Iterable[Any]) -> dict[Any, list[Any]]:
+    """An empty list for each peer: what every refused peer got."""
+    return {p: [] for p in peers}
+
+
+def payload(peer: tuple[str, str]) -> bytes:
+    return f"from {peer[0]}.{peer[1]}".encode()
+
+
+def query_answers(session: zenoh.Session, key: str, timeout: float) -> list[bytes]:
+    replies = session.get(
+        key,
+        timeout=timeout,
+        target=zenoh.QueryTarget.ALL,
+        consolidation=zenoh.ConsolidationMode.NONE,
+    )
+    return [r.ok.payload.to_bytes() for r in replies if r.ok is not None]
+
+
+def liveliness_keys(session: zenoh.Session, key: str, timeout: float = 1.0) -> list[str]:
+    return [str(r.ok.key_expr) for r in session.liveliness().get(key, timeout=timeout) if r.ok]
+
+
+# ---- one check per message kind: the role may, every other peer may not
+
+
+def check_put(dep: Deployment, role: str, key: str, test_rig: bool) -> None:
+    reader = holders("declare_subscriber", key, test_rig)[0]
+    bad = refused("put", key, test_rig)
+    with dep.sessions((reader, ROBOT), (role, ROBOT), *bad) as (witness, good, *others):
+        inbox = Inbox(witness, key)
+        time.sleep(GRACE)
+        for peer, session in zip(bad, others, strict=True):
+            session.put(key, payload(peer))
+        good.put(key, b"authorised")
+        inbox.wait_for(b"authorised")
+        time.sleep(GRACE)
+        assert inbox.got() == [b"authorised"]
+
+
+def check_subscribe(dep: Deployment, role: str, key: str, test_rig: bool) -> None:
+    writer = holders("put", key, test_rig)[0]
+    bad = refused("declare_subscriber", key, test_rig)
+    with dep.sessions((writer, ROBOT), (role, ROBOT), *bad) as (source, good, *others):
+        inboxes = [Inbox(s, key) for s in others]
+        allowed = Inbox(good, key)
+        time.sleep(GRACE)
+        source.put(key, b"authorised")
+        allowed.wait_for(b"authorised")
+        time.sleep(GRACE)
+        assert {peer: box.got() for peer, box in zip(bad, inboxes, strict=True)} == nothing(bad)
+
+
+def check_query(dep: Deployment, role: str, key: str, test_rig: bool) -> None:
+    server = holders("declare_queryable", key, test_rig)[0]
+    bad = refused("query", key, test_rig)
+    with dep.sessions((server, ROBOT), (role, ROBOT), *bad) as (answerer, good, *others):
+        queryable = answerer.declare_queryable(key, lambda q: q.reply(key, b"answer"))
+        time.sleep(GRACE)
+        assert query_answers(good, key, WAIT) == [b"answer"]
+        got = {peer: query_answers(s, key, 1.0) for peer, s in zip(bad, others, strict=True)}
+        assert got == nothing(bad)
+        queryable.undeclare()
+
+
+def check_serve(dep: Deployment, role: str, key: str, test_rig: bool) -> None:
+    asker = holders("query", key, test_rig)[0]
+    bad = refused("declare_queryable", key, test_rig)
+    with dep.sessions((asker, ROBOT), (role, ROBOT), *bad) as (querier, good, *others):
+        for peer, session in zip(bad, others, strict=True):
+            fake = payload(peer)
+            session.declare_queryable(key, lambda q, fake=fake: q.reply(key, fake))
+        good.declare_queryable(key, lambda q: q.reply(key, b"authorised"))
+        time.sleep(GRACE)
+        assert query_answers(querier, key, WAIT) == [b"authorised"]
+
+
+def check_token(dep: Deployment, role: str, key: str, test_rig: bool) -> None:
+    watcher = holders("liveliness_query", key, test_rig)[0]
+    bad = refused("liveliness_token", key, test_rig)
+    with dep.sessions((watcher, ROBOT), (role, ROBOT), *bad) as (watch, good, *others):
+        tokens = [s.liveliness().declare_token(key) for s in others]
+        time.sleep(GRACE)
+        assert liveliness_keys(watch, key) == []  # no impostor is alive
+        token = good.liveliness().declare_token(key)
+        deadline = time.monotonic() + WAIT
+        while liveliness_keys(watch, key) != [key]:
+            assert time.monotonic() < deadline, f"{role}'s own token {key} never seen"
+        token.undeclare()
+        for t in tokens:
+            t.undeclare()
+
+
+def _token_of(key: str, test_rig: bool) -> tuple[str, str]:
+    """A (role, key) whose liveliness token matches ``key``."""
+    for role in acl.ACL_ROLES:
+        own = f"pft/alive/{ROBOT}/{role}"
+        if zenoh.KeyExpr(key).includes(zenoh.KeyExpr(own)):
+            return role, own
+    raise AssertionError(f"no role's token matches {key}")
+
+
+def check_liveliness_query(dep: Deployment, role: str, key: str, test_rig: bool) -> None:
+    holder, own = _token_of(key, test_rig)
+    bad = refused("liveliness_query", key, test_rig)
+    with dep.sessions((holder, ROBOT), (role, ROBOT), *bad) as (alive, good, *others):
+        token = alive.liveliness().declare_token(own)
+        time.sleep(GRACE)
+        assert liveliness_keys(good, key, WAIT) == [own]
+        got = {peer: liveliness_keys(s, key) for peer, s in zip(bad, others, strict=True)}
+        assert got == nothing(bad)
         token.undeclare()
 
 
-def test_only_the_learner_answers_tube_queries(secure, router):
-    with clients(secure, router, "learner", "robot", "executor") as (learner, robot, executor):
-        robot.declare_queryable("pft/athlete/tube", lambda q: q.reply(q.key_expr, b"fake"))
-        learner.declare_queryable("pft/athlete/tube", lambda q: q.reply(q.key_expr, b"real"))
-        time.sleep(0.5)
-        answers = []
-        for reply in executor.get("pft/athlete/tube", timeout=3.0):
-            if reply.ok is not None:
-                answers.append(reply.ok.payload.to_bytes())
-        assert answers == [b"real"]
+def check_liveliness_subscriber(dep: Deployment, role: str, key: str, test_rig: bool) -> None:
+    holder, own = _token_of(key, test_rig)
+    bad = refused("declare_liveliness_subscriber", key, test_rig)
+    with dep.sessions((holder, ROBOT), (role, ROBOT), *bad) as (alive, good, *others):
+        inboxes = [Inbox(s, key, liveliness=True) for s in others]
+        allowed = Inbox(good, key, liveliness=True)
+        time.sleep(GRACE)
+        token = alive.liveliness().declare_token(own)
+        allowed.wait_for(own)
+        time.sleep(GRACE)
+        assert {peer: box.got() for peer, box in zip(bad, inboxes, strict=True)} == nothing(bad)
+        token.undeclare()
 
 
-def test_no_certificate_no_connection(secure, router):
-    certs, configs = secure
-    text = (configs / "learner.json5").read_text()
-    text = text.replace(f'connect_private_key: "{certs}/learner.key",', "")
-    text = text.replace(f'connect_certificate: "{certs}/learner.pem",', "")
-    text = text.replace("enable_mtls: true", "enable_mtls: false")
-    path = configs / "nocert.json5"
-    path.write_text(text)
-    with pytest.raises(bus.BusConfigError, match="cannot open the session"):
-        bus.open_session(client(configs, "nocert", router))
+CHECKS = {
+    "put": check_put,
+    "declare_subscriber": check_subscribe,
+    "query": check_query,
+    "declare_queryable": check_serve,
+    "reply": None,  # with declare_queryable: a peer's reply is the reply of its queryable
+    "liveliness_token": check_token,
+    "liveliness_query": check_liveliness_query,
+    "declare_liveliness_subscriber": check_liveliness_subscriber,
+}
 
 
-def test_certificate_of_another_ca_no_connection(secure, router):
-    _, configs = secure
-    with pytest.raises(bus.BusConfigError, match="cannot open the session"):
-        bus.open_session(client(configs, "impostor", router))
+def grants(test_rig: bool) -> list[tuple[str, acl.Grant]]:
+    return [(r, g) for r, gs in acl.GRANTS.items() for g in gs if g.test_rig == test_rig]
 
 
-def test_plain_tcp_no_connection(secure, router):
+def run_grant(dep: Deployment, role: str, grant: acl.Grant, test_rig: bool) -> None:
+    checked = 0
+    for message in grant.messages:
+        check = CHECKS[message]
+        if check is None:
+            assert "declare_queryable" in grant.messages
+            continue
+        for template in grant.keys:
+            check(dep, role, template.format(robot=ROBOT), test_rig)
+            checked += 1
+    assert checked
+
+
+@pytest.mark.parametrize(
+    ("role", "grant"), grants(False), ids=[f"{r}.{g.name}" for r, g in grants(False)]
+)
+def test_production_grant(production: Deployment, role: str, grant: acl.Grant) -> None:
+    """The grant works for its role of its robot and for no other peer."""
+    run_grant(production, role, grant, test_rig=False)
+
+
+@pytest.mark.parametrize(
+    ("role", "grant"), grants(True), ids=[f"{r}.{g.name}" for r, g in grants(True)]
+)
+def test_test_rig_grant(test_rig: Deployment, role: str, grant: acl.Grant) -> None:
+    """The test-rig set's own grants, likewise."""
+    run_grant(test_rig, role, grant, test_rig=True)
+
+
+def test_production_refuses_the_test_rig_keys(production: Deployment) -> None:
+    """What the test rig does (sim facts, pushes, the pause) goes nowhere in production."""
+    peers = [(role, ROBOT) for role in acl.ACL_ROLES]
+    with production.sessions(*peers) as opened:
+        sessions = dict(zip(acl.ACL_ROLES, opened, strict=True))
+        inboxes = {
+            (role, topic): Inbox(session, f"pft/{ROBOT}/{topic}")
+            for role, session in sessions.items()
+            for topic in acl.TEST_RIG_TOPICS
+        }
+        sim = sessions["robot"].declare_queryable(
+            f"pft/{ROBOT}/sim", lambda q: q.reply(f"pft/{ROBOT}/sim", b"facts")
+        )
+        state = Inbox(sessions["executor"], f"pft/{ROBOT}/state")
+        time.sleep(GRACE)
+        for role, session in sessions.items():
+            for topic in acl.TEST_RIG_TOPICS:
+                session.put(f"pft/{ROBOT}/{topic}", payload((role, ROBOT)))
+        assert query_answers(sessions["operator"], f"pft/{ROBOT}/sim", 1.0) == []
+        sessions["robot"].put(f"pft/{ROBOT}/state", b"marker")  # after every refused put
+        state.wait_for(b"marker")
+        time.sleep(GRACE)
+        # a session's own puts reach its own subscribers locally, in Zenoh, not through the router
+        got = {
+            k: [p for p in box.got() if p != payload((k[0], ROBOT))] for k, box in inboxes.items()
+        }
+        assert got == nothing(inboxes)
+        sim.undeclare()
+
+
+def test_the_test_rig_set_carries_them(test_rig: Deployment) -> None:
+    """The same flows in the test-rig set: the simulator's facts, a push, a pause."""
+    with test_rig.sessions(("robot", ROBOT), ("operator", ROBOT), ("executor", ROBOT)) as (
+        robot,
+        operator,
+        executor,
+    ):
+        robot.declare_queryable(f"pft/{ROBOT}/sim", lambda q: q.reply(f"pft/{ROBOT}/sim", b"facts"))
+        push = Inbox(robot, f"pft/{ROBOT}/disturb")
+        pause = Inbox(executor, f"pft/{ROBOT}/pause")
+        time.sleep(GRACE)
+        assert query_answers(operator, f"pft/{ROBOT}/sim", WAIT) == [b"facts"]
+        operator.put(f"pft/{ROBOT}/disturb", b"push")
+        operator.put(f"pft/{ROBOT}/pause", b"pause")
+        push.wait_for(b"push")
+        pause.wait_for(b"pause")
+
+
+def test_each_robot_keeps_to_its_keys(production: Deployment) -> None:
+    """Two robots on one router: each learner's tube reaches its own executor and only it."""
+    peers = [(role, robot) for robot in ROBOTS for role in ("learner", "executor")]
+    with production.sessions(*peers) as (learner_a, executor_a, learner_b, executor_b):
+        at_a = Inbox(executor_a, f"pft/{ROBOT}/tube")
+        at_b = Inbox(executor_b, f"pft/{OTHER}/tube")
+        wide_b = Inbox(executor_b, f"pft/{ROBOT}/tube")  # refused: not its robot
+        time.sleep(GRACE)
+        learner_a.put(f"pft/{OTHER}/tube", b"athlete's learner on ur5")  # refused
+        learner_b.put(f"pft/{ROBOT}/tube", b"ur5's learner on athlete")  # refused
+        learner_a.put(f"pft/{ROBOT}/tube", b"athlete tube")
+        learner_b.put(f"pft/{OTHER}/tube", b"ur5 tube")
+        at_a.wait_for(b"athlete tube")
+        at_b.wait_for(b"ur5 tube")
+        time.sleep(GRACE)
+        assert (at_a.got(), at_b.got(), wide_b.got()) == ([b"athlete tube"], [b"ur5 tube"], [])
+
+
+def test_wildcards_are_refused(production: Deployment) -> None:
+    """A subscription or query over every robot (pft/**) is refused even to the operator."""
+    with production.sessions(("operator", ROBOT), ("robot", ROBOT), ("learner", ROBOT)) as (
+        operator,
+        robot,
+        learner,
+    ):
+        everything = Inbox(operator, "pft/**")
+        learner.declare_queryable(f"pft/{ROBOT}/tube", lambda q: q.reply(q.key_expr, b"tube"))
+        time.sleep(GRACE)
+        robot.put(f"pft/{ROBOT}/state", b"state")
+        assert query_answers(operator, "pft/**", 1.0) == []
+        time.sleep(GRACE)
+        assert everything.got() == []
+
+
+def test_the_committed_router_file_runs(certs: Path, tmp_path: Path) -> None:
+    """deploy/secure/router.json5 as written: a learner's tube reaches the executor."""
+    text = (DEPLOY / "router.json5").read_text().replace("/etc/pft/certs", str(certs / "router"))
+    with deployment(certs, tmp_path, text) as dep:
+        with dep.sessions(("learner", ROBOT), ("executor", ROBOT), ("robot", ROBOT)) as (
+            learner,
+            executor,
+            robot,
+        ):
+            tubes = Inbox(executor, f"pft/{ROBOT}/tube")
+            learner.declare_queryable(f"pft/{ROBOT}/tube", lambda q: q.reply(q.key_expr, b"real"))
+            time.sleep(GRACE)
+            robot.put(f"pft/{ROBOT}/tube", b"from the robot")
+            learner.put(f"pft/{ROBOT}/tube", b"from the learner")
+            tubes.wait_for(b"from the learner")
+            assert query_answers(executor, f"pft/{ROBOT}/tube", WAIT) == [b"real"]
+            assert tubes.got() == [b"from the learner"]
+
+
+# ---- the admin space
+
+
+def _router_zid(session: zenoh.Session) -> str:
+    return str(session.info.routers_zid()[0])
+
+
+def _admin_replies(session: zenoh.Session) -> list[str]:
+    zid = _router_zid(session)
+    return [str(r.ok.key_expr) for r in session.get(f"@/{zid}/**", timeout=2.0) if r.ok]
+
+
+def test_admin_space_is_off(certs: Path, production: Deployment, tmp_path: Path) -> None:
+    """Nobody reads the router's admin space: refused by the rules, and off besides."""
+    with production.sessions(("operator", ROBOT)) as (operator,):
+        assert _admin_replies(operator) == []
+    # without the access control, the admin space as set (off) still answers nothing ...
+    config = acl.router_config(ROBOTS, certs=str(certs / "router"))
+    config["access_control"]["enabled"] = False
+    text = acl.render(config, ROBOTS)
+    with deployment(certs, tmp_path / "no_acl", text) as dep:
+        with dep.sessions(("operator", ROBOT)) as (operator,):
+            assert _admin_replies(operator) == []
+    # ... and Zenoh's admin space, when on, would answer (so the checks above can see it)
+    config["adminspace"] = {"enabled": True, "permissions": {"read": True, "write": False}}
+    with deployment(certs, tmp_path / "admin_on", acl.render(config, ROBOTS)) as dep:
+        with dep.sessions(("operator", ROBOT)) as (operator,):
+            assert _admin_replies(operator) != []
+
+
+# ---- who may connect at all
+
+
+def test_no_certificate_no_connection(production: Deployment) -> None:
+    path = production.configs / "nocert.json5"
+    text = production.options("learner").config_file.read_text()  # type: ignore[union-attr]
+    lines = [ln for ln in text.splitlines() if "connect_private_key" not in ln]
+    lines = [ln for ln in lines if "connect_certificate" not in ln]
+    path.write_text("\n".join(lines).replace("enable_mtls: true", "enable_mtls: false"))
     with pytest.raises(bus.BusConfigError, match="cannot open the session"):
         bus.open_session(
-            bus.BusOptions(mode="client", connect=(f"tcp/127.0.0.1:{router}",), multicast=False)
+            bus.BusOptions(
+                config_file=path, connect=(f"tls/localhost:{production.port}",), connect_timeout=0
+            )
+        )
+
+
+def test_certificate_of_another_ca_no_connection(production: Deployment, tmp_path: Path) -> None:
+    foreign = tmp_path / "foreign"
+    subprocess.run(
+        ["bash", str(DEPLOY / "make-certs.sh"), str(foreign)], check=True, capture_output=True
+    )
+    text = (DEPLOY / "learner.json5").read_text().replace("/etc/pft/certs", str(foreign / ROBOT))
+    # trusts the right CA, but shows a certificate of the foreign one named learner.athlete
+    text = text.replace(f"{foreign / ROBOT}/ca.pem", f"{production.certs / ROBOT}/ca.pem")
+    path = tmp_path / "impostor.json5"
+    path.write_text(text)
+    with pytest.raises(bus.BusConfigError, match="cannot open the session"):
+        bus.open_session(
+            bus.BusOptions(
+                config_file=path, connect=(f"tls/localhost:{production.port}",), connect_timeout=0
+            )
+        )
+
+
+def test_server_certificate_is_no_client_certificate(
+    production: Deployment, tmp_path: Path
+) -> None:
+    """The router's certificate (server use only) does not open a client session."""
+    text = (DEPLOY / "learner.json5").read_text().replace("/etc/pft/certs", str(production.certs))
+    text = text.replace("learner.key", "router/router.key").replace(
+        "learner.pem", "router/router.pem"
+    )
+    text = text.replace(f"{production.certs}/ca.pem", f"{production.certs}/router/ca.pem")
+    path = tmp_path / "router_as_client.json5"
+    path.write_text(text)
+    with pytest.raises(bus.BusConfigError, match="cannot open the session"):
+        bus.open_session(
+            bus.BusOptions(
+                config_file=path, connect=(f"tls/localhost:{production.port}",), connect_timeout=0
+            )
+        )
+
+
+def test_client_certificate_is_no_server_certificate(certs: Path, tmp_path: Path) -> None:
+    """A router showing a role's certificate (client use only) is refused by every client."""
+    text = _router(False, certs)
+    text = text.replace(f"{certs}/router/router.key", f"{certs}/{ROBOT}/learner.key")
+    text = text.replace(f"{certs}/router/router.pem", f"{certs}/{ROBOT}/learner.pem")
+    with deployment(certs, tmp_path, text) as dep:
+        # the client does not check the router's name here, so only the certificate's use counts
+        options = dep.options("executor")
+        path = tmp_path / "no_name_check.json5"
+        text = options.config_file.read_text()  # type: ignore[union-attr]
+        path.write_text(
+            text.replace("verify_name_on_connect: true", "verify_name_on_connect: false")
+        )
+        with pytest.raises(bus.BusConfigError, match="cannot open the session"):
+            bus.open_session(replace(options, config_file=path))
+
+
+def test_plain_tcp_no_connection(production: Deployment) -> None:
+    with pytest.raises(bus.BusConfigError, match="cannot open the session"):
+        bus.open_session(
+            bus.BusOptions(
+                mode="client", connect=(f"tcp/127.0.0.1:{production.port}",), multicast=False
+            )
         )
