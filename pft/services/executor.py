@@ -81,6 +81,7 @@ import gc
 import json
 import logging
 import math
+import secrets
 import threading
 import time
 from collections.abc import Callable
@@ -396,6 +397,10 @@ class DaemonCore:
         self.state_source = "pft" if settings.ros2 is None else "ros2"
         self.sent_status: tuple[Status, dict[str, Any]] | None = None
         """The status last encoded and its ``extra`` (for the ROS 2 diagnostics)."""
+        self.epoch = secrets.randbelow(2**32 - 1) + 1
+        """This run's epoch, on every command (``pft.command/2``), drawn at start."""
+        self.seq = 0
+        """The sequence number of the last command sent (1, 2, ...)."""
         self._logged_mode: str | None = None
         """The mode the log last reported (:meth:`_log_mode`)."""
         self._logged_at: float | None = None
@@ -555,6 +560,7 @@ class DaemonCore:
                 self._note(command)
         if status.mode == "unreachable":
             self._log_unreachable(status)
+        command = self._numbered(command)
         command_bytes = codec.encode_command(command)
         now = time.monotonic()
         self.last_command, self.last_status = command, status
@@ -629,7 +635,9 @@ class DaemonCore:
             q1, v1 = safety.braking_command(self._limits, q0, v0, dt)
             q1, v1, _ = safety.enforce_limits(self._limits, q1, v1, v0, dt)
             gripper = bool(self.last_command.gripper_closed)
-            command = Command(stamp=stamp, q_target=q1, v_target=v1, gripper_closed=gripper)
+            command = self._numbered(
+                Command(stamp=stamp, q_target=q1, v_target=v1, gripper_closed=gripper)
+            )
             self.last_command = command
             self._note(command)
             command_bytes = codec.encode_command(command)
@@ -637,6 +645,11 @@ class DaemonCore:
         status = self._status("decelerating", stamp, gripper)
         now = time.monotonic()
         return command_bytes, self._encode_status(status, self._extra(now, self.last_state_arrival))
+
+    def _numbered(self, command: Command) -> Command:
+        """``command`` with the next sequence number of this run (:attr:`epoch`)."""
+        self.seq += 1
+        return dataclasses.replace(command, seq=self.seq, epoch=self.epoch)
 
     def _note(self, command: Command) -> None:
         """Tell the controller which command was sent instead of its own."""

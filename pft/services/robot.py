@@ -6,16 +6,34 @@ The robot starts at ``configuration``, by default the robot file's ``default_con
 
 Every period ``dt`` of wall time (scaled by ``time_scale``) the process:
 
-1. takes the newest command from ``pft/<robot>/command`` (the subscriber callback only stores
-   the bytes; decoding happens here, in the loop);
+1. takes the commands received on ``pft/<robot>/command`` since the last period (the
+   subscriber callback only stores the bytes; decoding happens here, in the loop) and applies
+   the newest one it trusts (below);
 2. applies every push received on ``pft/<robot>/disturb`` since the last period, in order;
 3. steps :class:`pft.sim.plant.Plant` by ``dt`` with the command, and publishes the measured
    state on ``pft/<robot>/state`` (binary ``pft.state/1``, :mod:`pft.codec`).
 
 A robot's servo loop must not keep following a command whose sender died: when no new command
-has arrived for ``command_timeout`` seconds the plant is commanded to hold the current joint
-positions at zero velocity (a watchdog, reported on ``pft/<robot>/sim``). Before the first
+has been applied for ``command_timeout`` seconds the plant is commanded to hold the current
+joint positions at zero velocity (a watchdog, reported on ``pft/<robot>/sim``). Before the first
 command, the robot holds its initial configuration.
+
+**Which commands it trusts.** A command (``pft.command/2``) carries the sender's sequence
+number and epoch and the stamp of the state it answers. The robot applies it only when
+
+- it is numbered (``seq`` > 0; an unnumbered one, e.g. ``pft.command/1``, is rejected);
+- it answers a recent state: one at most ``max_command_age`` old in simulated time (default
+  ``command_timeout``) and not one the robot has not published yet (a stamp ahead of its
+  clock);
+- it is newer than the last one applied: a higher ``seq`` of the same epoch, or a new epoch
+  (a restarted executor) answering a recent state.
+
+Anything else is not applied and does not feed the watchdog: a command that is not newer is
+counted as *replayed* (seen before, or answering a state older than ``max_command_age``) or
+*reordered* (never seen, overtaken by a newer one), one answering an old state as *stale*;
+the counts, the last epoch and sequence number applied and the reason of the last refusal are
+in the facts. So a replayed or reordered command never moves the robot, and a sender that only
+replays is braked by the watchdog.
 
 With ``lockstep`` the period is not waited out on the wall clock alone: after publishing a
 state the process waits for the command answering it (same stamp), then steps, at most
@@ -38,14 +56,19 @@ first of a burst in full and then at most one summary a second per key
 ``std_msgs/msg/Float64MultiArray`` of positions or velocities on the command topic, and the
 gripper from the ``std_msgs/msg/Bool`` on ``pft/gripper`` (:mod:`pft.ros2.topics`). A ROS 2
 command that cannot be read (a joint missing, a wrong length) is counted as a rejected
-command. The facts say where commands come from (``command_source``). ``docs/ros2.md``.
+command. ROS 2 commands carry no sequence number: they are numbered in the order they arrive,
+and must answer a recent state like any other (a ``JointTrajectory`` carries the state's
+stamp; a ``Float64MultiArray`` none, so it is taken as answering the newest state). The
+facts say where commands come from (``command_source``). ``docs/ros2.md``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import math
+import secrets
 import threading
 import time
 from collections import deque
@@ -105,6 +128,8 @@ class SimSettings:
             most ``time_scale`` times faster than real time), instead of on the wall clock;
             the simulation then runs as fast as the controller allows, and waits for it (up
             to ``command_timeout`` of wall time, then the watchdog holds position).
+        max_command_age: a command answering a state older than this [s] of simulated time
+            is not applied; None: ``command_timeout``.
         ros2: speak ROS 2 (joint states out, the command in), or None for pft's keys only.
     """
 
@@ -119,12 +144,20 @@ class SimSettings:
     facts_period: float = 1.0
     lockstep: bool = False
     ros2: Ros2Settings | None = None
+    max_command_age: float | None = None
 
     def __post_init__(self) -> None:
-        for name in ("dt", "time_scale", "command_timeout", "facts_period"):
+        for name in ("dt", "time_scale", "command_timeout", "facts_period", "max_command_age"):
             value = getattr(self, name)
+            if value is None and name == "max_command_age":
+                continue
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
                 raise SimSettingsError(name, value, "must be a positive number")
+
+    @property
+    def command_age(self) -> float:
+        """The oldest state a command applied may answer [s] (``max_command_age``)."""
+        return self.command_timeout if self.max_command_age is None else self.max_command_age
         if not (math.isfinite(self.box_height) and self.box_height >= 0):
             raise SimSettingsError("box_height", self.box_height, "must be >= 0 [m]")
 
@@ -163,14 +196,16 @@ def scene_settings(env: Environment, robot: str = "athlete", **kw: Any) -> SimSe
 
 
 class _Inbox:
-    """What the subscriber callbacks hand to the loop: the newest command, every push.
+    """What the subscriber callbacks hand to the loop: the commands and pushes since the last take.
 
-    Callbacks only store bytes (no decoding, no Zenoh calls); the loop takes them.
+    Callbacks only store bytes (no decoding, no Zenoh calls); the loop takes them. Every
+    command is kept (at most 64), so a flood of replayed ones cannot displace the real one
+    that came before them: the robot applies the newest it trusts.
     """
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
-        self._command: bytes | None = None
+        self._commands: deque[bytes] = deque(maxlen=64)
         self._pushes: deque[bytes] = deque(maxlen=64)
         self.command_arrived = threading.Event()
 
@@ -178,9 +213,9 @@ class _Inbox:
         self.put_command(sample.payload.to_bytes())
 
     def put_command(self, data: bytes) -> None:
-        """Store command bytes as the newest (a ROS 2 command converted to pft's bytes too)."""
+        """Store command bytes (a ROS 2 command converted to pft's bytes too)."""
         with self._lock:
-            self._command = data
+            self._commands.append(data)
         self.command_arrived.set()
 
     def on_disturb(self, sample: zenoh.Sample) -> None:
@@ -189,20 +224,25 @@ class _Inbox:
             self._pushes.append(data)
 
     def pending_stamp(self) -> float | None:
-        """The stamp of the command not yet taken (read from its header), or None."""
+        """The newest stamp of the commands not yet taken (read from their headers), or None."""
         with self._lock:
-            data = self._command
-        if data is None or len(data) < codec.HEADER_SIZE:
-            return None
-        stamp = float(np.frombuffer(data, dtype="<f8", count=1, offset=8)[0])
-        return stamp if math.isfinite(stamp) else None
+            pending = list(self._commands)
+        stamps = [
+            float(np.frombuffer(data, dtype="<f8", count=1, offset=8)[0])
+            for data in pending
+            if len(data) >= codec.HEADER_SIZE
+        ]
+        finite = [t for t in stamps if math.isfinite(t)]
+        return max(finite) if finite else None
 
-    def take(self) -> tuple[bytes | None, list[bytes]]:
+    def take(self) -> tuple[list[bytes], list[bytes]]:
+        """The commands and pushes received since the last take, oldest first."""
         with self._lock:
-            command, self._command = self._command, None
+            commands = list(self._commands)
+            self._commands.clear()
             pushes = list(self._pushes)
             self._pushes.clear()
-        return command, pushes
+        return commands, pushes
 
 
 class SimulatedRobot:
@@ -247,9 +287,21 @@ class SimulatedRobot:
         self.pushes_applied = 0
         self.pushes_rejected = 0
         self.watchdog_trips = 0
+        self.commands_replayed = 0
+        self.commands_reordered = 0
+        self.commands_stale = 0
+        self.epoch_changes = 0
         self.holding = True
         self.last_error: str | None = None
+        self.last_refusal: str | None = None
+        """Why the last command not applied was refused (replayed, reordered, stale)."""
         self.last_command_stamp = -math.inf
+        self.epoch = 0
+        """The epoch of the last command applied (0 before the first)."""
+        self.seq = 0
+        """The sequence number of the last command applied (0 before the first)."""
+        self._seen: deque[tuple[int, int]] = deque(maxlen=1024)
+        self._seen_set: set[tuple[int, int]] = set()
         self.keys = bus.Keys(self.name)
         self.rejections = bus.RejectionLog(log)
         """The log lines of rejected commands and pushes, at most one per key per second."""
@@ -264,20 +316,86 @@ class SimulatedRobot:
             gripper_closed=self.plant.gripper_closed,
         )
 
-    def offer_command(self, payload: bytes) -> None:
-        """Decode a command payload; a bad one is counted and reported, never applied."""
+    def offer_command(self, payload: bytes) -> bool:
+        """Decode a command payload and apply it if it is trusted (module docstring).
+
+        A bad payload is counted as rejected and reported; a replayed, reordered or stale
+        command is counted as such; neither is applied nor feeds the watchdog.
+
+        Returns:
+            True when the command was applied (from the next step on).
+        """
         try:
             bus.check_payload_size("command", len(payload))
-            self._command = codec.decode_command(payload, n_joints=self.n_joints)
+            command = codec.decode_command(payload, n_joints=self.n_joints)
+            if command.seq == 0:
+                raise codec.CodecError(
+                    "command",
+                    "seq",
+                    "unnumbered (seq 0, e.g. pft.command/1): the robot applies only numbered "
+                    "commands (pft.command/2 from an executor of this version)",
+                )
         except (codec.CodecError, bus.PayloadTooLarge) as exc:
             self.commands_rejected += 1
             self.last_error = f"command rejected: {exc}"
             self.rejections.rejected(self.keys.command, self.last_error)
-            return
+            return False
+        refusal = self._refusal(command)
+        key = (command.epoch, command.seq)
+        if key not in self._seen_set:
+            if len(self._seen) == self._seen.maxlen:
+                self._seen_set.discard(self._seen[0])
+            self._seen.append(key)
+            self._seen_set.add(key)
+        if refusal is not None:
+            self.last_refusal = refusal
+            self.last_error = f"command not applied: {refusal}"
+            self.rejections.rejected(self.keys.command, self.last_error)
+            return False
+        if command.epoch != self.epoch:
+            if self.epoch != 0:
+                self.epoch_changes += 1
+                log.info("commands of a new sender run (epoch %d)", command.epoch)
+            self.epoch = command.epoch
+        self.seq = command.seq
+        self._command = command
         self._command_time = self.plant.time
-        self.last_command_stamp = self._command.stamp
+        self.last_command_stamp = command.stamp
         if self.holding:
             self.holding = False
+        return True
+
+    def _refusal(self, command: Command) -> str | None:
+        """Why a decoded, numbered command is not applied (and counted), or None."""
+        age = self.plant.time - command.stamp
+        limit = self.settings.command_age
+        seen = (command.epoch, command.seq) in self._seen_set
+        newer = command.epoch != self.epoch or command.seq > self.seq
+        if not newer or (seen and command.epoch == self.epoch):
+            if seen or age > limit + 1e-9:
+                self.commands_replayed += 1
+                return (
+                    f"replayed: seq {command.seq} of epoch {command.epoch} is not newer than "
+                    f"seq {self.seq} applied"
+                    + (" (seen before)" if seen else f" (answers a state {age:.3f} s old)")
+                )
+            self.commands_reordered += 1
+            return (
+                f"reordered: seq {command.seq} arrived after seq {self.seq} of epoch {self.epoch}"
+            )
+        if age > limit + 1e-9:
+            self.commands_stale += 1
+            return (
+                f"stale: answers the state of {command.stamp:.3f} s, {age:.3f} s old "
+                f"(limit {limit:.3f} s)"
+            )
+        if age < -1e-9:
+            self.commands_stale += 1
+            return (
+                f"from the future: answers a state of {command.stamp:.3f} s, the robot's clock "
+                f"is at {self.plant.time:.3f} s"
+            )
+        return None
 
     def reject_command(self, source: str, reason: str) -> None:
         """Count a command rejected before it reached :meth:`offer_command` (a ROS 2 one)."""
@@ -336,6 +454,13 @@ class SimulatedRobot:
             "pushes_applied": self.pushes_applied,
             "pushes_rejected": self.pushes_rejected,
             "watchdog_trips": self.watchdog_trips,
+            "commands_replayed": self.commands_replayed,
+            "commands_reordered": self.commands_reordered,
+            "commands_stale": self.commands_stale,
+            "command_epoch": self.epoch,
+            "command_seq": self.seq,
+            "epoch_changes": self.epoch_changes,
+            "last_refusal": self.last_refusal,
             "command_source": "pft" if self.settings.ros2 is None else "ros2",
             "last_error": self.last_error,
             "tool_position": self.plant.tool_position().tolist(),
@@ -400,15 +525,15 @@ def run_sim(
             while not flag.is_set() and (max_steps is None or steps < max_steps):
                 if settings.lockstep and steps > 0:
                     _await_answer(sim, inbox, sim.plant.time, settings, flag)
-                command, pushes = inbox.take()
+                commands, pushes = inbox.take()
                 if ros is not None:
                     ros.take_rejections()
                 if recording is not None:
-                    if command is not None:
+                    for command in commands:
                         recording.command(command)
                     for push in pushes:
                         recording.disturb(push)
-                if command is not None:
+                for command in commands:
                     sim.offer_command(command)
                 for push in pushes:
                     sim.offer_push(push)
@@ -484,6 +609,8 @@ class _SimRos2:
         self._q_now = np.array(sim.q0[sim.robot.joint_slice_q], dtype=float)
         self._stamp_now = 0.0
         self._rejections: deque[tuple[str, str]] = deque(maxlen=256)
+        self._seq = 0
+        self._epoch = secrets.randbelow(2**32 - 1) + 1
         self.command_sub = self.node.subscriber(
             ros2.command_topic_name,
             ros2.command_type,
@@ -518,6 +645,9 @@ class _SimRos2:
                 command = m.command_from_array(
                     msg, kind, self._q_now, self.sim.settings.dt, self._stamp_now, self._gripper
                 )
+            # ROS 2 messages carry no sequence number: they are numbered in arrival order
+            self._seq += 1
+            command = dataclasses.replace(command, seq=self._seq, epoch=self._epoch)
             data = codec.encode_command(command)
         except (m.MessageError, codec.CodecError) as exc:
             self._rejections.append((self.command_sub.fqn, str(exc)))

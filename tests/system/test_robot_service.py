@@ -43,9 +43,11 @@ def test_sim_process_steps_commands_pushes_and_watchdog(system):
     target = q0[sq].copy()
     target[1] += 0.05
     deadline = time.monotonic() + 3.0
+    seq = 0
     while time.monotonic() < deadline:
         stamp = newest(states).stamp
-        cmd = Command(stamp, target, np.zeros(36), gripper_closed=False)
+        seq += 1
+        cmd = Command(stamp, target, np.zeros(36), gripper_closed=False, seq=seq, epoch=7)
         session.put("pft/athlete/command", codec.encode_command(cmd))
         time.sleep(0.02)
     now = newest(states)
@@ -60,7 +62,7 @@ def test_sim_process_steps_commands_pushes_and_watchdog(system):
     assert f["commands_applied"] > 50
 
     # a malformed command and a malformed push are counted, never applied
-    short = Command(0.0, np.zeros(3), np.zeros(3), gripper_closed=True)
+    short = Command(0.0, np.zeros(3), np.zeros(3), gripper_closed=True, seq=seq + 1, epoch=7)
     session.put("pft/athlete/command", codec.encode_command(short))
     session.put("pft/athlete/disturb", b'{"schema": "pft.disturbance/1", "type": "kick"}')
     push = disturbance.ChassisPush(linear=(0.05, 0, 0), angular=(0, 0, 0), duration=0.2)
@@ -86,3 +88,64 @@ def test_sim_of_another_robot_starts_at_its_robot_files_default(system):
     np.testing.assert_allclose(state.q, panda.configuration(panda.default_configuration), atol=1e-9)
     system.stop_cleanly("sim", within=2.0)
     assert "simulated panda (ready, from " in system.output("sim")
+
+
+def test_replayed_and_reordered_commands_are_not_applied(system):
+    """The bar of issue 14: a replayed old command does not move the simulated robot."""
+    robot = robot_models.load("athlete")
+    sq = robot.joint_slice_q
+    session = system.session
+    states = Samples(session, "pft/athlete/state")
+    system.start("sim", system.client("sim"))
+    system.wait_alive(["robot"], timeout=30.0)
+    states.wait(5, timeout=30.0)
+    q0 = newest(states).q[sq].copy()
+    away = q0.copy()
+    away[1] += 0.05
+
+    def put(stamp, target, seq, epoch=9):
+        cmd = Command(stamp, target, np.zeros(36), gripper_closed=False, seq=seq, epoch=epoch)
+        session.put("pft/athlete/command", codec.encode_command(cmd))
+
+    # a numbered command answering the newest state, captured, then held at q0 for a second
+    captured = newest(states).stamp
+    put(captured, away, 1)
+    seq = 1
+    deadline = time.monotonic() + 1.0
+    while time.monotonic() < deadline:
+        seq += 1
+        put(newest(states).stamp, q0, seq)
+        time.sleep(0.02)
+    before = newest(states).q[sq].copy()
+    # the captured command, replayed every 0.1 s for 2 s; an unnumbered one and one answering
+    # a state 1 s old (a new epoch) alongside: none is applied, the watchdog holds position
+    deadline = time.monotonic() + 2.0
+    while time.monotonic() < deadline:
+        put(captured, away, 1)
+        put(newest(states).stamp - 1.0, away, 5, epoch=10)
+        put(newest(states).stamp, away, 0, epoch=0)
+        time.sleep(0.1)
+    after = newest(states).q[sq]
+    f = facts(session)
+    assert abs(after[1] - before[1]) < 1e-6, after[1] - before[1]
+    np.testing.assert_allclose(after, before, atol=1e-6)
+    assert f["commands_replayed"] >= 15, f
+    assert f["commands_stale"] >= 15, f
+    assert f["commands_rejected"] >= 15, f
+    assert f["watchdog_trips"] == 1 and f["holding"] is True
+    assert f["command_epoch"] == 9 and f["command_seq"] == seq
+    assert f["last_refusal"].startswith(("replayed", "stale")), f["last_refusal"]
+    # and a numbered command answering a recent state moves it again
+    deadline = time.monotonic() + 1.0
+    while time.monotonic() < deadline:
+        seq += 1
+        put(newest(states).stamp, away, seq)
+        time.sleep(0.02)
+    assert newest(states).q[sq][1] > before[1] + 0.01
+    system.stop_cleanly("sim", within=2.0)
+    print(
+        f"FIGURE replay: {f['commands_replayed']} replayed, {f['commands_stale']} stale and "
+        f"{f['commands_rejected']} unnumbered commands not applied; joint moved "
+        f"{abs(after[1] - before[1]):.2e} rad while replayed; watchdog trips "
+        f"{f['watchdog_trips']}"
+    )
