@@ -224,13 +224,7 @@ def default_configs(robot: str) -> tuple[ExecutorConfig, PlantConfig]:
     executor = ExecutorConfig(
         grasp_tolerance=scene.grasp_tolerance, deadline_ms=SIMULATION_DEADLINE_MS
     )
-    plant = PlantConfig(
-        grasp_tolerance=scene.grasp_tolerance,
-        place_tolerance=scene.place_tolerance,
-        place_height_tolerance=scene.place_height_tolerance,
-        max_drop=scene.max_drop,
-    )
-    return executor, plant
+    return executor, box_task.plant_config(scene)
 
 
 @dataclass

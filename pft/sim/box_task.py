@@ -11,9 +11,11 @@ when the ground is out of comfortable reach). The scene has two points of intere
 the box's grasp point at its top centre, and ``platform``, the platform's top centre; the
 effector at release is at ``platform + (0, 0, box_height)``.
 
-- :func:`scene_for` and :func:`reach_for`: a robot's :class:`TaskScene` (sizes, placement
-  sector, operator speeds), derived from the robot model by scaling ATHLETE's scene with the
-  tool's reach, and its :class:`Reach` (inverse kinematics of the tool chain).
+- :func:`scene_for` and :func:`reach_for`: a robot's :class:`TaskScene` (sizes, task surface,
+  placement sector, operator speeds), derived from the robot model by scaling ATHLETE's scene
+  with the tool's reach, and its :class:`Reach` (inverse kinematics of the tool chain);
+  :func:`reach_map` (which of the sector's columns the tool reaches) picks the task surface;
+  :func:`plant_config` gives the plant the scene's box tolerances.
 - :func:`random_environment`: a scene the tool chain reaches along the operator's nominal path
   (:func:`nominal_path`, :func:`in_reach`).
 - :func:`demonstrate`: one demonstration by the scripted teleoperator: reach above the box,
@@ -43,6 +45,7 @@ from learner.demonstrators.strokes import Recorder, carried_path, scene_points, 
 from pft.errors import PftError
 
 if TYPE_CHECKING:
+    from pft.sim.plant import PlantConfig
     from robot_models import Robot
 
 LABEL = "box_to_platform"
@@ -297,6 +300,24 @@ class TaskScene:
         return _round(0.5 * self.box_height)
 
 
+def plant_config(scene: TaskScene, base: PlantConfig | None = None) -> PlantConfig:
+    """``base`` (default :class:`~pft.sim.plant.PlantConfig`) with the scene's box tolerances.
+
+    The gripper's capture range, the placement tolerances and the largest drop of
+    :class:`TaskScene` (:attr:`~TaskScene.grasp_tolerance` etc.), which scale with the reach;
+    give the plant ``box_height=scene.box_height`` and ``ground=scene.support_height`` too.
+    """
+    from pft.sim.plant import PlantConfig
+
+    return replace(
+        PlantConfig() if base is None else base,
+        grasp_tolerance=scene.grasp_tolerance,
+        place_tolerance=scene.place_tolerance,
+        place_height_tolerance=scene.place_height_tolerance,
+        max_drop=scene.max_drop,
+    )
+
+
 def _round(x: float) -> float:
     """``x`` to three significant digits; below 1 micrometre (rounding noise) 0 [m]."""
     return 0.0 if abs(x) < 1e-6 else float(f"{float(x):.3g}")
@@ -430,17 +451,16 @@ def _column(scene: TaskScene, reach: Reach, azimuth: float, radius: float) -> bo
     """True when the tool reaches a column of the sector from the grasp up to the carry.
 
     The column at ``azimuth`` [rad] from :attr:`TaskScene.heading` and ``radius`` [m] from the
-    chain's first joint: from home to above a box's grasp point there, down to the grasp
-    point, up to the carrying height over a platform there, with
-    :attr:`TaskScene.reach_margin` (the reach check of :func:`random_environment` on one
-    column).
+    chain's first joint: from home to above a box's grasp point there, then with
+    :attr:`TaskScene.reach_margin` down to the grasp point and up to the carrying height over a
+    platform there (the reach check of :func:`random_environment` on one column).
     """
     a = scene.heading + azimuth
     xy = reach.shoulder[:2] + radius * np.array([math.cos(a), math.sin(a)])
     grasp = np.array([xy[0], xy[1], scene.box_z])
     carry = scene.platform_z + scene.box_height + scene.clearance
     points = np.array([grasp + _up(scene.approach_height), grasp, [xy[0], xy[1], carry]])
-    return reach.reaches_path(points, scene.reach_margin, scene.path_spacing)
+    return reach.reaches_path(points, scene.reach_margin, scene.path_spacing, margin_from=1)
 
 
 def _middle_reached(scene: TaskScene, reach: Reach) -> bool:
@@ -629,29 +649,38 @@ class Reach:
             step[free] = j.T @ _solve3(j @ j.T, damping, e)
         return step
 
-    def reaches_path(self, points: FloatArray, margin: float = 0.0, spacing: float = 0.05) -> bool:
+    def reaches_path(
+        self,
+        points: FloatArray,
+        margin: float = 0.0,
+        spacing: float = 0.05,
+        margin_from: int = 0,
+    ) -> bool:
         """True when the tool follows the polyline ``points`` by continuation from home.
 
         Args:
             points: the polyline's vertices [m], shape (k, 3).
             margin: every checked point is also reached when moved this far further out, away
-                from the tool chain's first joint [m].
+                from the tool chain's first joint, and this far further in [m].
             spacing: largest distance between checked points along it [m].
+            margin_from: the margin is checked from the segment to ``points[margin_from]`` on
+                (0: from home on).
         """
         q = self.q_home.copy()
         here = self.home
-        for p in np.asarray(points, dtype=float):
+        for k, p in enumerate(np.asarray(points, dtype=float)):
             n = max(1, int(np.ceil(np.linalg.norm(p - here) / spacing)))
             for s in np.linspace(1.0 / n, 1.0, n):
                 point = here + s * (p - here)
                 q, err = self.solve(point, q, iterations=60)
                 if err > IK_TOLERANCE:
                     return False
-                if margin > 0.0:
+                if margin > 0.0 and k >= margin_from:
                     out = point - self.shoulder
                     out *= margin / max(float(np.linalg.norm(out)), 1e-9)
-                    if self.solve(point + out, q, iterations=60)[1] > IK_TOLERANCE:
-                        return False
+                    for moved in (point + out, point - out):
+                        if self.solve(moved, q, iterations=60)[1] > IK_TOLERANCE:
+                            return False
             here = p
         return True
 
