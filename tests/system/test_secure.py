@@ -16,7 +16,7 @@ import contextlib
 import subprocess
 import threading
 import time
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -166,6 +166,15 @@ def payload(peer: tuple[str, str]) -> bytes:
     return f"from {peer[0]}.{peer[1]}".encode()
 
 
+def answer_with(key: str, data: bytes) -> Callable[[zenoh.Query], None]:
+    """A queryable's callback that replies ``data`` on ``key``."""
+
+    def on_query(query: zenoh.Query) -> None:
+        query.reply(key, data)
+
+    return on_query
+
+
 def query_answers(session: zenoh.Session, key: str, timeout: float) -> list[bytes]:
     replies = session.get(
         key,
@@ -227,8 +236,7 @@ def check_serve(dep: Deployment, role: str, key: str, test_rig: bool) -> None:
     bad = refused("declare_queryable", key, test_rig)
     with dep.sessions((asker, ROBOT), (role, ROBOT), *bad) as (querier, good, *others):
         for peer, session in zip(bad, others, strict=True):
-            fake = payload(peer)
-            session.declare_queryable(key, lambda q, fake=fake: q.reply(key, fake))
+            session.declare_queryable(key, answer_with(key, payload(peer)))
         good.declare_queryable(key, lambda q: q.reply(key, b"authorised"))
         time.sleep(GRACE)
         assert query_answers(querier, key, WAIT) == [b"authorised"]
