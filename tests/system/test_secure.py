@@ -21,6 +21,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 import zenoh
 
@@ -437,6 +438,88 @@ def test_the_committed_router_file_runs(certs: Path, tmp_path: Path) -> None:
             tubes.wait_for(b"from the learner")
             assert query_answers(executor, f"pft/{ROBOT}/tube", WAIT) == [b"real"]
             assert tubes.got() == [b"from the learner"]
+
+
+# ---- the learner's queries: the executor only, and a bounded number per environment
+
+
+def replies(session: zenoh.Session, key: str, data: bytes | None = None) -> list[tuple]:
+    out: list[tuple] = []
+    for r in session.get(key, payload=data, timeout=WAIT if data is None else 60.0):
+        if r.ok is not None:
+            out.append(("ok", r.ok.payload.to_bytes()))
+        elif r.err is not None:
+            out.append(("err", r.err.payload.to_string()))
+    return out
+
+
+def test_the_learner_answers_the_executor_only_and_so_often(
+    production: Deployment, tmp_path: Path
+) -> None:
+    """Only the executor's queries reach the learner; two tube computations per environment."""
+    from learner.io.environment_file import environment_to_json, write_environment
+    from pft.services.learner import LearnerSettings, run_learner
+    from pft.sim import box_task
+
+    box_task.write_set(tmp_path / "demos", 5, seed=1)
+    rng = np.random.default_rng(5)
+    first, second, third = (box_task.random_environment(rng) for _ in range(3))
+    write_environment(tmp_path / "env.json", first)
+    settings = LearnerSettings(
+        demos=tmp_path / "demos",
+        robot=ROBOT,
+        environment=tmp_path / "env.json",
+        progress=False,
+        queries_per_environment=2,
+    )
+    stop = bus.StopFlag()
+    service = threading.Thread(
+        target=run_learner, args=(production.options("learner"), settings, stop), daemon=True
+    )
+    service.start()
+    key = f"pft/{ROBOT}/tube"
+    try:
+        with production.sessions(("executor", ROBOT), ("operator", ROBOT), ("robot", ROBOT)) as (
+            executor,
+            operator,
+            robot,
+        ):
+            assert bus.wait_alive(operator, ROBOT, ["learner"], timeout=120.0) == set()
+            tubes = Inbox(operator, key)
+            # the current tube, as often as asked: it costs no computation
+            current = replies(executor, key)
+            assert len(current) == 1 and current[0][0] == "ok"
+            for _ in range(3):
+                assert replies(executor, key) == current
+            # nobody else reaches the learner, with or without an environment
+            other_scene = environment_to_json(second)
+            for other in (operator, robot):
+                assert replies(other, key) == []
+                assert replies(other, key, other_scene) == []
+            # two tubes for other environments, then a refusal that says why
+            for _ in range(2):
+                assert [kind for kind, _ in replies(executor, key, other_scene)] == ["ok"]
+            refusal = replies(executor, key, other_scene)
+            assert refusal == [
+                (
+                    "err",
+                    "query refused: the 2 tube computations of queries for this environment are "
+                    "spent; ask again after the next environment",
+                )
+            ]
+            assert replies(executor, key) == current  # the current tube still comes
+            # a new environment: re-made, published, and two computations more
+            operator.put(f"pft/{ROBOT}/environment", environment_to_json(third))
+            deadline = time.monotonic() + 60.0
+            while not tubes.got():
+                assert time.monotonic() < deadline, "no tube for the new environment"
+                time.sleep(0.05)
+            assert replies(executor, key) == [("ok", tubes.got()[0])]
+            assert [kind for kind, _ in replies(executor, key, other_scene)] == ["ok"]
+    finally:
+        stop.set()
+        service.join(timeout=20.0)
+    assert not service.is_alive()
 
 
 # ---- the admin space
