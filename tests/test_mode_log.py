@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import robot_models
+from executor.config import ExecutorConfig
 from executor.state import Status
 from learner.demonstration import Environment
 from learner.io.tube_file import tube_to_json
@@ -53,7 +54,10 @@ def test_mode_changes_of_a_run_are_logged_with_their_reasons(
     kin = robot_models.Kinematics(robot)
     kin.update(q0)
     tube = short_tube(np.asarray(kin.position(robot.tool_frame)))
-    core = DaemonCore(robot, DaemonSettings(robot="ur5"))
+    # no deadline: a loaded machine's late ticks would brake and change the run
+    core = DaemonCore(
+        robot, DaemonSettings(robot="ur5"), exec_config=ExecutorConfig(deadline_ms=1e6)
+    )
     caplog.set_level(logging.INFO, logger="pft.executor")
     core.idle_status(0.0)
     assert core.offer_tube(tube_to_json(tube), "test")
