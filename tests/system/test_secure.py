@@ -27,6 +27,7 @@ import zenoh
 
 from pft import bus
 from pft.bus import acl
+from pft.launcher import Processes
 
 DEPLOY = Path(__file__).resolve().parents[2] / "deploy" / "secure"
 ROBOTS = ("athlete", "ur5")
@@ -520,6 +521,79 @@ def test_the_learner_answers_the_executor_only_and_so_often(
         stop.set()
         service.join(timeout=20.0)
     assert not service.is_alive()
+
+
+# ---- the real processes under the production set
+
+
+@pytest.mark.slow
+def test_the_system_runs_under_the_production_set(
+    certs: Path, tmp_path: Path, procs: Processes
+) -> None:
+    """pft router (the committed router.json5), learner, sim and executor over mutual TLS.
+
+    The rules leave nothing the running system needs out: the executor gets the learner's tube,
+    the robot's states and commands it, the operator sees every token, statuses and commands.
+    """
+    from learner.io.environment_file import write_environment
+    from pft import codec
+    from pft.launcher import pft_command
+    from pft.sim import box_task
+
+    box_task.write_set(tmp_path / "demos", 5, seed=1)
+    write_environment(tmp_path / "env.json", box_task.random_environment(np.random.default_rng(5)))
+    port = bus.free_tcp_port()
+    router = tmp_path / "router.json5"
+    text = (DEPLOY / "router.json5").read_text().replace("/etc/pft/certs", str(certs / "router"))
+    router.write_text(text)
+    configs = Deployment(port, tmp_path, certs)
+    procs.start(
+        "router",
+        pft_command("router", "--config", str(router), "--listen", f"tls/127.0.0.1:{port}"),
+    )
+
+    def client(command: str, role: str, *args: str) -> list[str]:
+        config = str(configs.options(role).config_file)
+        flags = [
+            "--config",
+            config,
+            "--connect",
+            f"tls/localhost:{port}",
+            "--connect-timeout",
+            "60",
+        ]
+        return pft_command(command, *flags, *args)
+
+    env = str(tmp_path / "env.json")
+    procs.start("learner", client("learner", "learner", "--demos", str(tmp_path / "demos"),
+                                  "--environment", env, "--no-progress"))  # fmt: skip
+    procs.start("sim", client("sim", "robot", "--environment", env))
+    procs.start("executor", client("executor", "executor"))
+    deadline = time.monotonic() + 60.0
+    while True:  # the router's port opens once its process has imported Zenoh
+        try:
+            operator = bus.open_session(configs.options("operator"))
+            break
+        except bus.BusConfigError:
+            assert time.monotonic() < deadline, procs.tails()
+            time.sleep(0.5)
+    with operator:
+        statuses = Inbox(operator, f"pft/{ROBOT}/status")
+        commands = Inbox(operator, f"pft/{ROBOT}/command")
+        everyone = ["learner", "executor", "robot", "router"]
+        assert bus.wait_alive(operator, ROBOT, everyone, timeout=180.0) == set(), procs.tails()
+
+        def tracking() -> bool:
+            for raw in statuses.got()[-20:]:
+                assert isinstance(raw, bytes)
+                msg = codec.decode_status(raw)
+                if msg.status.tube_id and msg.extra.get("learner_alive") and commands.got():
+                    return msg.extra.get("tubes_rejected") == 0
+            return False
+
+        procs.wait_for(tracking, 180.0, "a status following the learner's tube, and commands")
+    for name in ("executor", "sim", "learner", "router"):
+        procs.stop_cleanly(name, within=2.0)
 
 
 # ---- the admin space
