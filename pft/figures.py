@@ -322,6 +322,31 @@ def tube_figure(
 ) -> Path:
     """Draw a tube, with the demonstrations it came from, to a PNG (``pft show-tube``).
 
+    :func:`draw_tube_figure` to the file ``path`` (parent folders are made); returns ``path``.
+
+    Raises:
+        FigureError: as :func:`draw_tube_figure`.
+    """
+    import matplotlib.pyplot as plt
+
+    fig = draw_tube_figure(tube, demos, units=units, title=title, source=source)
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+    return out
+
+
+def draw_tube_figure(
+    tube: Tube,
+    demos: Sequence[Demonstration] = (),
+    *,
+    units: str = "m",
+    title: str | None = None,
+    source: str | None = None,
+) -> Figure:
+    """The figure of a tube with the demonstrations it came from (:func:`tube_figure`).
+
     A 3-D tube gets two panels, the 3-D view and the top view (x, y); a 2-D tube one. On each:
     the tube's boundary and mean, its start and end, where contact begins (grasp) and ends
     (release), the points of the environment it was made for (named), and the demonstrations
@@ -330,14 +355,13 @@ def tube_figure(
 
     Args:
         tube: the tube (2-D or 3-D).
-        path: the PNG file to write (parent folders are made).
         demos: demonstrations to draw with it (their effector paths, of the tube's dimension).
         units: the unit of the tube's coordinates, for the axis labels.
         title: the figure's title (default: the tube's label, id, steps and duration).
         source: where the tube was read from, for the caption.
 
     Returns:
-        The written path.
+        The matplotlib figure (the caller saves and closes it).
 
     Raises:
         FigureError: the tube is neither 2-D nor 3-D, or a demonstration is of another
@@ -435,8 +459,4 @@ def tube_figure(
     )
     bottom = add_caption(fig, caption)
     fig.tight_layout(rect=(0.0, bottom, 1.0, 0.97))
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=100)
-    plt.close(fig)
-    return out
+    return fig
