@@ -7,7 +7,7 @@ most ``rate`` times a second, it takes the feed's newest snapshot and draws what
 - the robot at the newest state (its URDF's meshes, or a stick model:
   :mod:`pft.view.robot_mesh`); states that arrived between two frames are skipped, never
   queued, so the view never falls behind the robot;
-- the tube (its mean as a blue line, its covariance ellipsoids at the boundary distance
+- the tube (its mean as a dashed blue line, its covariance ellipsoids at the boundary distance
   2.80 as translucent blue shells, :mod:`pft.view.tube_mesh`) and the environment's objects
   (orange spheres with their names), when a tube arrives;
 - the tool's executed path, coloured by the executor's Mahalanobis distance at each point
@@ -46,7 +46,7 @@ from robot_models import FloatArray, Robot
 log = logging.getLogger("pft.view")
 
 MEAN_COLOUR: Final = (30, 90, 230)
-"""sRGB of the tube's mean line."""
+"""sRGB of the tube's mean line (dashed: the executed path shows between the dashes)."""
 ELLIPSOID_COLOUR: Final = (70, 130, 255)
 """sRGB of the tube's ellipsoids (drawn at opacity :data:`ELLIPSOID_OPACITY`)."""
 ELLIPSOID_OPACITY: Final = 0.3
@@ -213,6 +213,7 @@ class ViewApp:
         self._box: Any = None
         self.path = tube_mesh.Path(spacing=0.002 * self.scale)
         self._path_drawn = -1
+        self._path_nodes: set[str] = set()
         self._path_time = 0.0
         self._texts: dict[str, str] = {}
         self.frames = 0
@@ -259,10 +260,39 @@ class ViewApp:
         self._pose(q0)
         centre = (lo + hi) / 2.0
         distance = 1.15 * self.scale + 0.2
-        camera = self.server.initial_camera
-        camera.look_at = np.asarray(centre, dtype=float)
-        camera.position = centre + distance * np.array([0.75, -0.9, 0.55])
-        camera.up = (0.0, 0.0, 1.0)
+        self._framed = False
+        self._aim(centre, distance)
+        self._centre = np.asarray(centre, dtype=float)
+        self.server.on_client_connect(self._on_connect)
+
+    def _aim(self, centre: FloatArray, distance: float, clients: bool = False) -> None:
+        """Look at ``centre`` [m] from ``distance`` [m], from the front right and above.
+
+        Sets the camera new pages start with, and with ``clients`` that of open pages too.
+        """
+        direction = np.array([0.75, -0.9, 0.55])
+        look_at = np.asarray(centre, dtype=float)
+        position = look_at + distance * direction / np.linalg.norm(direction)
+        self._camera = (position, look_at)
+        initial = self.server.initial_camera
+        initial.position = position
+        initial.look_at = look_at
+        initial.up = (0.0, 0.0, 1.0)
+        if clients:
+            for client in self.server.get_clients().values():
+                self._aim_client(client)
+
+    def _aim_client(self, client: Any) -> None:
+        """Point an open page's camera as :meth:`_aim` last did (position first, then look_at)."""
+        position, look_at = self._camera
+        with self.server.atomic():
+            client.camera.position = position
+            client.camera.look_at = look_at
+
+    def _on_connect(self, client: Any) -> None:
+        """A page connected: once the task is framed, show it the task."""
+        if self._framed:
+            self._aim_client(client)
 
     def _gui(self) -> None:
         gui = self.server.gui
@@ -435,7 +465,10 @@ class ViewApp:
         scene = self.server.scene
         width = 0.004 * self.scale
         scene.add_line_segments(
-            "/tube/mean", tube_mesh.mean_segments(tube.mean), MEAN_COLOUR, thickness=width
+            "/tube/mean",
+            tube_mesh.dashed(tube_mesh.mean_segments(tube.mean)),
+            MEAN_COLOUR,
+            thickness=1.5 * width,
         )
         steps = tube_mesh.ellipsoid_steps(tube.n_steps, self.settings.n_ellipsoids)
         vertices, faces = tube_mesh.ellipsoids(tube.mean, tube.covariance, steps)
@@ -454,11 +487,13 @@ class ViewApp:
             handle.remove()
         self._environment_handles = []
         radius = 0.015 * self.scale
+        extent = float(np.max(np.ptp(tube_mesh.as_3d(tube.mean), axis=0)))
+        gizmo_scale = 0.25 * max(extent, 0.1 * self.scale)
         for name, position in sorted(tube.environment.positions.items()):
             p = tube_mesh.as_3d(np.asarray(position, dtype=float)[None, :])[0]
             gizmo = scene.add_transform_controls(
                 f"/environment/{name}",
-                scale=0.3 * self.scale,
+                scale=gizmo_scale,
                 disable_rotations=True,
                 position=np.asarray(p, dtype=float),
             )
@@ -468,6 +503,13 @@ class ViewApp:
             label = scene.add_label(f"/environment/{name}/name", name, position=(0, 0, 2 * radius))
             gizmo.on_update(self._drag_handler(name, gizmo))
             self._environment_handles += [label, marker, gizmo]
+        if not self._framed:  # the first tube: the task is what to watch (later: the user's view)
+            mean = tube_mesh.as_3d(tube.mean)
+            centre = 0.75 * (mean.min(axis=0) + mean.max(axis=0)) / 2.0 + 0.25 * self._centre
+            self._aim(
+                centre, 2.0 * max(extent, 0.05 * self.scale) + 0.15 * self.scale, clients=True
+            )
+            self._framed = True
         self._update_sets()
         self._say(f"tube {tube.id()} ({tube.label}, {tube.n_steps} steps, {tube.duration:.1f} s)")
 
@@ -488,15 +530,20 @@ class ViewApp:
         with self._lock:
             if self.path.version == self._path_drawn or now - self._path_time < PATH_PERIOD:
                 return
-            segments, colours = self.path.segments()
+            groups = self.path.binned()
             self._path_drawn = self.path.version
         self._path_time = now
-        if len(segments) == 0:
-            self.server.scene.remove_by_name("/path")
-            return
-        self.server.scene.add_line_segments(
-            "/path", segments, colours, thickness=0.005 * self.scale
-        )
+        drawn = set()
+        with self.server.atomic():
+            for colour, segments in groups:
+                name = f"/path/{colour[0]}_{colour[1]}_{colour[2]}"
+                drawn.add(name)
+                self.server.scene.add_line_segments(
+                    name, segments, colour, thickness=0.005 * self.scale
+                )
+            for name in self._path_nodes - drawn:
+                self.server.scene.remove_by_name(name)
+        self._path_nodes = drawn
 
     def frame(self, now: float | None = None) -> bool:
         """Draw what changed since the last frame; True when the robot moved.

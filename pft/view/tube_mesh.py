@@ -144,6 +144,43 @@ def distance_colours(distance: FloatArray, boundary: float = BOUNDARY_95) -> NDA
     return np.round(out).astype(np.uint8)
 
 
+def dashed(segments: FloatArray, dashes: int = 80) -> FloatArray:
+    """Every other stretch of a polyline's segments (N, 2, 3): about ``dashes`` dashes.
+
+    The tube's mean is drawn dashed so that the executed path, which follows it closely,
+    shows between the dashes instead of being hidden under it.
+    """
+    n = len(segments)
+    if n == 0:
+        return segments
+    per = max(1, n // (2 * dashes))
+    keep = (np.arange(n) // per) % 2 == 0
+    return segments[keep]
+
+
+def colour_bins(
+    distance: FloatArray, boundary: float = BOUNDARY_95, bins: int = 8
+) -> NDArray[np.int64]:
+    """The colour bin (0 .. bins, ``bins`` for unknown) of each Mahalanobis distance.
+
+    Bins split [0, 2 * boundary] evenly; a distance beyond is in the last bin.
+    """
+    d = np.asarray(distance, dtype=float)
+    x = np.clip(np.nan_to_num(d / boundary, nan=0.0), 0.0, 2.0)
+    out = np.minimum((x / 2.0 * bins).astype(np.int64), bins - 1)
+    out[~np.isfinite(d)] = bins
+    return out
+
+
+def bin_colour(k: int, boundary: float = BOUNDARY_95, bins: int = 8) -> tuple[int, int, int]:
+    """The colour of bin ``k`` of :func:`colour_bins`: that of the distance at its middle."""
+    if k >= bins:
+        return (150, 150, 150)
+    d = (k + 0.5) / bins * 2.0 * boundary
+    r, g, b = (int(c) for c in distance_colours(np.array([d]), boundary)[0])
+    return (r, g, b)
+
+
 class Path:
     """The tool's executed path: points at least ``spacing`` apart, each with its distance.
 
@@ -177,6 +214,23 @@ class Path:
         self.points.clear()
         self.distances.clear()
         self.version += 1
+
+    def binned(
+        self, boundary: float = BOUNDARY_95, bins: int = 8
+    ) -> list[tuple[tuple[int, int, int], FloatArray]]:
+        """The segments grouped by colour: (colour, segments (M, 2, 3)) per non-empty bin.
+
+        One colour per group lets the page draw each group in exactly its colour (a browser
+        shades per-vertex colours of lines differently from a line's single colour).
+        """
+        if len(self.points) < 2:
+            return []
+        p = np.array(self.points)
+        seg = np.stack([p[:-1], p[1:]], axis=1)
+        k = colour_bins(np.array(self.distances[1:]), boundary, bins)
+        return [
+            (bin_colour(b, boundary, bins), seg[k == b]) for b in range(bins + 1) if np.any(k == b)
+        ]
 
     def segments(self, boundary: float = BOUNDARY_95) -> tuple[FloatArray, NDArray[np.uint8]]:
         """Segments (M, 2, 3) [m] between consecutive points and their colours (M, 2, 3).

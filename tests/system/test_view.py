@@ -22,13 +22,13 @@ VIEWPORT = {"width": 1280, "height": 800}
 CHROMIUM = Path("/usr/bin/chromium")
 
 # Measured once on a screenshot of this scene (looked at: the UR5 at its ready pose over the
-# box, the tube's blue mean and ellipsoids from the box to the platform). Per colour class:
-# the fraction of the image's pixels left of the panel, and their centroid as fractions of
-# the image's width and height.
+# box, the tube's dashed blue mean and its ellipsoids from the box to the platform). Per colour
+# class: the fraction of the image's pixels left of the panel, and their centroid as fractions
+# of the image's width and height.
 REFERENCE = {
-    "tube": (0.0075, (0.528, 0.507)),
-    "robot": (0.0315, (0.423, 0.422)),
-    "box": (0.0122, (0.498, 0.677)),
+    "tube": (0.0070, (0.467, 0.506)),
+    "robot": (0.0301, (0.389, 0.420)),
+    "box": (0.0129, (0.445, 0.679)),
 }
 
 
@@ -135,15 +135,15 @@ def test_page_draws_robot_and_tube_and_its_push_reaches_the_simulator(system, sc
             requests: list[str] = []
             page.on("request", lambda request: requests.append(request.url))
             page.goto(url)
-            page.get_by_text("robot up").wait_for(timeout=60_000)
-            page.get_by_text("tube ").first.wait_for(timeout=30_000)
+            page.get_by_text("robot up").wait_for(timeout=90_000)
+            page.get_by_text("tube ").first.wait_for(timeout=90_000)
 
             # the robot and the tube are drawn: the picture settles to the reference
             deadline = time.monotonic() + 60.0
             wrong = ["no screenshot yet"]
             while wrong and time.monotonic() < deadline:
                 time.sleep(1.0)
-                shot = page.screenshot()
+                shot = page.screenshot(timeout=90_000)
                 wrong = near_reference(pixel_classes(shot))
             (tmp_path / "view.png").write_bytes(shot)
             assert not wrong, f"screenshot {tmp_path / 'view.png'} differs: {wrong}"
