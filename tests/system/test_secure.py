@@ -592,8 +592,8 @@ def test_the_system_runs_under_the_production_set(
             return False
 
         procs.wait_for(tracking, 180.0, "a status following the learner's tube, and commands")
-    for name in ("executor", "sim", "learner", "router"):
-        procs.stop_cleanly(name, within=2.0)
+    for name in ("executor", "sim", "learner", "router"):  # each exits cleanly on SIGTERM
+        assert procs.stop(name).code == 0, name
 
 
 # ---- the admin space
