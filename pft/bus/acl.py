@@ -116,7 +116,7 @@ GRANTS: Final[dict[str, tuple[Grant, ...]]] = {
         Grant("publish", ("put",), _topics("state")),
         Grant("listen", ("declare_subscriber",), _topics("command")),
         Grant("alive", ("liveliness_token",), _alive("robot")),
-        Grant("publish_rig", ("put", "declare_queryable", "reply"), _topics("sim"), True),
+        Grant("publish_rig", ("put", "declare_queryable", "reply"), _topics("sim"), test_rig=True),
         Grant("listen_rig", ("declare_subscriber",), _topics("disturb"), test_rig=True),
     ),
     "operator": (
