@@ -89,7 +89,8 @@ def test_status_send_tube_pause_resume_and_push(system, scene):
     assert running.returncode == 0, running.stderr
     (line,) = running.stdout.splitlines()
     mode = line.split()[3]
-    assert mode in ("approach", "tracking", "recovering"), line
+    # moving along the tube (or braking one tick after a late solve on a loaded machine)
+    assert mode in ("approach", "tracking", "recovering", "decelerating"), line
     assert " progress " in line and " d=" in line and " solve=" in line
 
     # pause: the executor brakes and says so; resume: it goes on from the measured state
@@ -104,11 +105,13 @@ def test_status_send_tube_pause_resume_and_push(system, scene):
     line = pft(system, "status", "--robot", ROBOT, "--once").stdout
     assert " decelerating (paused) " in line
     assert pft(system, "send", "--robot", ROBOT, "resume").returncode == 0
-    wait_status(
+    resumed = wait_status(
         statuses,
         lambda m: m.extra.get("paused") is False and m.status.mode != "decelerating",
         10.0,
     )
+    # the clock stood still while paused and goes on from where the tool stopped braking
+    assert progress <= resumed.status.progress < progress + 0.05
     assert "resumed by an operator" in system.output("executor")
 
     # a push reaches the simulator
