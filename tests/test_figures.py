@@ -32,19 +32,19 @@ def test_table1_figure_is_a_png_of_the_expected_size(tmp_path):
         [_tube_case("a"), _tube_case("b"), _tube_case("c")], tmp_path / "sub" / "fig4.png"
     )
     assert out == tmp_path / "sub" / "fig4.png"
-    _check_png(out, 3 * 400, 420)
+    _check_png(out, 3 * 400, 540)
 
 
 def test_encircle_figure(tmp_path):
     mu = np.array([[3.0, 3.0], [6.0, 6.0]])
     cov = np.array([np.eye(2) * 0.5, np.eye(2) * 0.2])
     out = figures.plot_encircle_case(_tube_case(), mu, cov, tmp_path / "fig6.png")
-    _check_png(out, 840, 420)
+    _check_png(out, 1000, 640)
 
 
 def test_lasa_figure_grid(tmp_path):
     out = figures.plot_lasa_case([_tube_case() for _ in range(5)], tmp_path / "lasa.png")
-    _check_png(out, 4 * 320, 2 * 320)
+    _check_png(out, 4 * 320, 2 * 320 + 120)
 
 
 def test_covariance_ellipse_by_hand():
@@ -69,3 +69,49 @@ def test_bad_figure_inputs():
         figures.plot_table1_cases([], "x.png")
     with pytest.raises(figures.FigureError, match=r"level must be in \(0, 1\)"):
         figures.covariance_ellipse(np.zeros(2), np.eye(2), level=1.0)
+
+
+@pytest.fixture
+def drawn(monkeypatch):
+    """The figures the plot functions save (kept after saving, for their texts)."""
+    figs = []
+    original = figures._save
+
+    def keep(fig, path):
+        figs.append(fig)
+        return original(fig, path)
+
+    monkeypatch.setattr(figures, "_save", keep)
+    return figs
+
+
+def _texts(fig):
+    legends = [t.get_text() for leg in fig.legends for t in leg.get_texts()]
+    caption = " ".join(" ".join(t.get_text().split()) for t in fig.texts)
+    return legends, caption
+
+
+def test_every_paper_figure_has_a_legend_units_and_a_caption(tmp_path, drawn):
+    cases = [_tube_case("a"), _tube_case("b"), _tube_case("c")]
+    figures.plot_table1_cases(cases, tmp_path / "fig4.png")
+    mu = np.array([[3.0, 3.0], [6.0, 6.0]])
+    figures.plot_encircle_case(_tube_case(), mu, np.array([np.eye(2)] * 2), tmp_path / "f6.png")
+    figures.plot_lasa_case([_tube_case() for _ in range(5)], tmp_path / "lasa.png")
+    table1, encircle, lasa = drawn
+    legend, caption = _texts(table1)
+    assert legend == ["test demonstration", "its start", "tube mean", "tube, 95 % ellipses",
+                      "box (where it starts)", "bin", "mark x"]  # fmt: skip
+    assert caption.startswith("Fig. 4 after Dong & Williams (ICRA 2011)")
+    assert "95 % covariance ellipses at up to 30 evenly spaced steps (blue)" in caption
+    for ax in table1.axes:
+        assert (ax.get_xlabel(), ax.get_ylabel()) == ("x [region units]", "y [region units]")
+    legend, caption = _texts(encircle)
+    assert "GMM component mean" in legend and "GMM component, 95 %" in legend
+    assert "tube mean" in legend and "mark x" in legend
+    assert "Fig. 6 after Dong & Williams" in caption and "GMM baseline" in caption
+    assert all(ax.get_xlabel() == "x [region units]" for ax in encircle.axes)
+    legend, caption = _texts(lasa)
+    assert legend == ["test demonstration", "its start", "tube mean", "tube, 95 % ellipses"]
+    assert caption.startswith("LASA handwriting shapes [mm]")
+    shown = [ax for ax in lasa.axes if ax.axison]
+    assert len(shown) == 5 and all(ax.get_ylabel() == "y [mm]" for ax in shown)
