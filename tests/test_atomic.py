@@ -84,3 +84,47 @@ def test_failure_mid_write_leaves_old_file_intact(tmp_path):
     assert target.read_bytes() == b"old tube"
     assert leftovers(tmp_path) == []
     assert os.listdir(tmp_path) == ["tube.json"]
+
+
+def test_a_killed_writers_temporary_file_is_swept_on_the_next_write(tmp_path):
+    # A child stopped by SIGKILL between creating its temporary file and the rename (it
+    # blocks in fsync's place) leaves the file behind; the next write to the target sweeps it.
+    target = tmp_path / "tube.json"
+    target.write_bytes(b"old tube")
+    child = textwrap.dedent(
+        f"""
+        import os, signal
+        from learner.io import atomic
+        def stop(fd):
+            print("written", flush=True)
+            os.kill(os.getpid(), signal.SIGKILL)
+        atomic.os.fsync = stop
+        atomic.atomic_write({str(target)!r}, b"new tube")
+        """
+    )
+    proc = subprocess.run([sys.executable, "-c", child], capture_output=True, text=True)
+    assert proc.returncode == -9 and proc.stdout.split() == ["written"], proc
+    stale = leftovers(tmp_path)
+    assert len(stale) == 1 and stale[0].startswith(".tube.json.")
+    assert target.read_bytes() == b"old tube"
+    other = tmp_path / ".other.json.99999999-0123456789ab.tmp"  # another file's: left alone
+    other.write_bytes(b"x")
+    atomic_write(target, b"newer tube")
+    assert target.read_bytes() == b"newer tube"
+    assert leftovers(tmp_path) == [other.name]
+
+
+def test_sweep_keeps_live_writers_and_young_files_of_unknown_writers(tmp_path):
+    from learner.io.atomic import OLD_TMP_AGE, sweep_stale
+
+    target = tmp_path / "t.csv"
+    mine = tmp_path / f".t.csv.{os.getpid()}-aaaaaaaaaaaa.tmp"  # this process's: in flight
+    old_style = tmp_path / ".t.csv.bbbbbbbbbbbb.tmp"  # no process id: swept when old
+    dead = tmp_path / ".t.csv.4194303-cccccccccccc.tmp"  # above Linux's largest pid
+    for f in (mine, old_style, dead):
+        f.write_bytes(b"x")
+    assert sweep_stale(target) == [dead]
+    aged = os.stat(old_style).st_mtime - OLD_TMP_AGE - 1
+    os.utime(old_style, (aged, aged))
+    assert sweep_stale(target) == [old_style]
+    assert leftovers(tmp_path) == [mine.name]
