@@ -45,7 +45,6 @@ import zenoh
 from benchmarks.common import print_table, summary_ms, time_calls, write_json
 from executor.state import Command, RobotState, Status
 from executor.tube import TubeData
-from learner.tube import Tube
 from pft import bus, codec
 from pft.launcher import LoopbackSystem
 
@@ -62,10 +61,10 @@ class HoldController:
     is the bus, the codecs and the daemon's own work.
     """
 
-    def __init__(self, robot: Any, tube: Tube) -> None:
+    def __init__(self, robot: Any, tube: TubeData) -> None:
         self.sq = robot.joint_slice_q
         self.n = int(robot.n_joints)
-        self.tube_id = tube.id()
+        self.tube_id = tube.id
 
     def step(self, state: RobotState) -> tuple[Command, Status]:
         """Hold the measured joint positions at zero velocity."""
@@ -90,7 +89,7 @@ class HoldController:
         self.tube_id = tube.id
 
 
-def hold_factory(robot: Any, tube: Tube) -> HoldController:
+def hold_factory(robot: Any, tube: TubeData) -> HoldController:
     """Controller factory of the daemon for the round trip without the solve."""
     return HoldController(robot, tube)
 

@@ -9,11 +9,22 @@ nothing blocks inside Zenoh):
   continues from the point of the new tube nearest to the tool
   (:meth:`executor.controller.Executor.set_tube`). A tube that fails validation (the JSON
   schema and content checks of :func:`learner.io.tube_file.tube_from_json`, or the executor's own
-  checks: dimension, shapes) is *rejected*: the reason goes on the status (``last_error`` and
-  ``extra.tube_rejected``) and the current tube goes on. At start the daemon also queries the
-  key once, so it gets the tube even when it starts after the learner published it.
-- ``pft/<robot>/state``: the robot's measured state (binary ``pft.state/1``). Only the newest
-  is kept.
+  checks: dimension, shapes, at most 10,000 steps, standard deviations within [1e-4, 1e3] m) is
+  *rejected*: the reason goes on the status (``last_error`` and ``extra.tube_rejected``) and the
+  current tube goes on. At start the daemon also queries the key once, so it gets the tube
+  even when it starts after the learner published it. Tubes are parsed, checked and
+  precomputed in another process (:class:`pft.tubes.TubePreparer`, at most one per
+  ``min_tube_interval``, the newest waiting one taken), and the first tube's controller is
+  built on that process's thread: the control loop only switches to the prepared data.
+- ``pft/<robot>/state``: the robot's measured state (binary ``pft.state/1``). A state whose
+  stamp jumps ahead of the last one accepted by more than ``max_stamp_jump`` plus
+  ``max_clock_rate`` times the time between their arrivals is rejected, not adopted (a robot's
+  clock may run faster than the daemon's: a simulation in lockstep); so is a state no robot
+  can be in (:func:`executor.state.implausible`: a joint beyond its limits by more than a
+  margin, faster than a multiple of its velocity limit, a floating base outside the workspace
+  or too fast). Both are counted in ``states_rejected`` with the reason in
+  ``extra.state_rejected``; a state from the past (a replay, a reordering) is ignored and
+  counted in ``states_out_of_order``.
 - ``pft/<robot>/pause``: ``{"schema": "pft.pause/1", "paused": true}`` pauses the executor,
   ``false`` resumes it (:func:`encode_pause`; ``pft send pause``, the web view's button). While
   paused, every state is answered with the braking command of a stale state (below) and a
@@ -24,7 +35,19 @@ nothing blocks inside Zenoh):
 The loop: every new state is stepped through the executor at once (one MPC solve) and the
 command and the status are put on ``pft/<robot>/command`` and ``pft/<robot>/status``. So the
 daemon runs at the robot's state rate (one command per state), which the robot sets to the
-executor's ``dt``.
+executor's ``dt``. Every command carries the next sequence number of this run and the run's
+epoch (``pft.command/2``), so the robot can refuse a replayed or reordered one.
+
+**A slow tick.** A guard thread watches the loop: when a tick (or a tube switch) has run for
+a quarter of a period and no command has gone out for ``overrun_after`` (default 1.5 ``dt``), it
+sends the braking command of a stale state and a ``decelerating`` status ("late tick"), and
+again every ``dt`` while the tick goes on; the late tick's own command is then dropped for
+another braking command. So commands and statuses keep their rate whatever a solve costs.
+
+**Solver set-up failure.** When OSQP refuses to set up the problem (the controller raises
+:class:`executor.errors.SolverSetupError`), the tube is not tried again: the first tick's
+answer is already the braking command with the reason on the status, and every state after
+it is braked for until a new tube is accepted.
 
 **Stale state.** When the newest state is older than ``max_state_age`` (default 100 ms, in
 wall-clock time since it arrived, so the robot's and the daemon's clocks need not agree) the
@@ -57,8 +80,10 @@ once a second, with the count of the changes in between.
 The status carries ``extra``: ``state_age_ms`` (the state's arrival to the start of its
 step), ``daemon_ms`` (the state's arrival to its command being encoded, ready to put),
 ``rate_hz`` (commands per second over the last second), ``paused``, counts of ``states``,
-``states_rejected``, ``tubes``, ``tubes_rejected``, and ``tube_rejected`` (the last
-rejection's reason) when there was one, and ``state_source`` (``pft`` or ``ros2``).
+``states_rejected``, ``states_out_of_order``, ``tubes``, ``tubes_rejected``, and
+``tube_rejected`` and ``state_rejected`` (the last rejection's reason) when there was one,
+``tube_prepare_ms`` (how long the current tube took to prepare), and ``state_source``
+(``pft`` or ``ros2``).
 
 **ROS 2** (``ros2`` settings, ``pft executor --ros2``): the daemon is also the ROS 2 node
 ``pft_executor``. Its state input is then ``sensor_msgs/msg/JointState`` on ``joint_states``
@@ -82,6 +107,7 @@ import json
 import logging
 import math
 import secrets
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -92,17 +118,25 @@ import numpy as np
 import zenoh
 
 from executor import safety
-from executor.errors import ExecutorError
-from executor.state import Command, RobotState, Status
-from learner.errors import LearnerError
+from executor.errors import ExecutorError, SolverSetupError
+from executor.state import Command, RobotState, StateBounds, Status, implausible
 from pft import bus, codec
 from pft.errors import PftError
 from pft.ros2.topics import Ros2Settings
+from pft.tubes import PreparedTube, TubePreparer
 
 log = logging.getLogger("pft.executor")
 
 POLL_PERIOD: Final = 0.02
 """Longest the loop sleeps without checking the stop flag and the state's age [s]."""
+
+GUARD_FRACTION: Final = 0.25
+"""The guard thread checks the loop every this fraction of ``dt``."""
+
+SWITCH_INTERVAL: Final = 0.001
+"""Python's thread switch interval in the daemon [s] (``sys.setswitchinterval``; Python's
+default is 5 ms): a thread waiting for the interpreter (the guard, Zenoh's callbacks) gets it
+within about this long of a busy control thread."""
 
 PAUSE_SCHEMA: Final = "pft.pause/1"
 """The ``schema`` of a pause payload on ``pft/<robot>/pause``."""
@@ -203,7 +237,8 @@ class Controller(Protocol):
 
 
 ControllerFactory = Callable[[Any, Any], Controller]
-"""``factory(robot, tube) -> Controller``; called with the first :class:`learner.tube.Tube`."""
+"""``factory(robot, data) -> Controller``; called with the first tube's checked data
+(:class:`executor.tube.TubeData`, precomputed), off the control loop."""
 
 
 @dataclass(frozen=True)
@@ -222,6 +257,14 @@ class DaemonSettings:
             interval [s]; the newest one waiting is taken, older ones are dropped unread.
         ros2: speak ROS 2 (joint states in, command and diagnostics out), or None for pft's
             keys only.
+        max_stamp_jump: a state's stamp may lead the last accepted one's by at most this
+            [s] plus ``max_clock_rate`` times the time between their arrivals.
+        max_clock_rate: how much faster than the daemon's clock the robot's may run (a
+            simulation in lockstep runs faster than real time).
+        state_bounds: how far beyond its limits a state may be (:class:`StateBounds`).
+        overrun_after: with a tick running and no command for this long [s], the guard
+            brakes; None: 1.5 ``dt`` (a tick that late is late by the executor's own
+            deadline too, so the guard never pre-empts a tick that would have been used).
     """
 
     robot: str = "athlete"
@@ -231,6 +274,10 @@ class DaemonSettings:
     tube_query_timeout: float = 1.0
     min_tube_interval: float = 0.5
     ros2: Ros2Settings | None = None
+    max_stamp_jump: float = 1.0
+    max_clock_rate: float = 10.0
+    state_bounds: StateBounds = dataclasses.field(default_factory=StateBounds)
+    overrun_after: float | None = None
 
     def __post_init__(self) -> None:
         for name in (
@@ -239,13 +286,23 @@ class DaemonSettings:
             "idle_status_period",
             "tube_query_timeout",
             "min_tube_interval",
+            "max_stamp_jump",
+            "max_clock_rate",
+            "overrun_after",
         ):
             value = getattr(self, name)
+            if value is None and name == "overrun_after":
+                continue
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
                 raise DaemonSettingsError(name, value)
 
+    @property
+    def overrun(self) -> float:
+        """How long without a command, a tick running, before the guard brakes [s]."""
+        return 1.5 * self.dt if self.overrun_after is None else self.overrun_after
 
-_CLEARED_BY_CONTROL: Final = ("controller failed", "state stale")
+
+_CLEARED_BY_CONTROL: Final = ("controller failed", "state stale", "late tick")
 """Problems that a successful control tick ends."""
 
 
@@ -321,6 +378,21 @@ class Inbox:
         if self._wake is not None:
             self._wake.set()
 
+    def newest_stamp(self) -> float | None:
+        """The stamp in the header of the newest payload not yet taken, or None.
+
+        Read without decoding (the magic and a finite stamp only), for the guard's braking
+        command while the loop is busy: it answers the newest state the robot sent.
+        """
+        try:
+            data = self._items[-1][0]
+        except IndexError:
+            return None
+        if len(data) < codec.HEADER_SIZE or data[:4] != codec.STATE_MAGIC:
+            return None
+        stamp = float(np.frombuffer(data, dtype="<f8", count=1, offset=8)[0])
+        return stamp if math.isfinite(stamp) else None
+
     def take_all(self) -> list[tuple[bytes, float]]:
         """Every (payload, arrival) not yet taken, oldest first."""
         out = []
@@ -330,11 +402,13 @@ class Inbox:
 
 
 def _default_factory(exec_config: Any) -> ControllerFactory:
-    def make(robot: Any, tube: Any) -> Controller:
+    def make(robot: Any, data: Any) -> Controller:
         from executor.controller import Executor
-        from pft.tubes import tube_spec
+        from pft.tubes import data_spec
 
-        return Executor(robot, tube_spec(tube), exec_config)
+        executor = Executor(robot, data_spec(data), exec_config)
+        executor.set_tube(data)  # the precomputed data, not the constructor's own copy
+        return executor
 
     return make
 
@@ -361,7 +435,8 @@ class DaemonCore:
         self.settings = settings
         self.factory = factory if factory is not None else _default_factory(exec_config)
         self.controller: Controller | None = None
-        self.tube: Any = None
+        self.tube: PreparedTube | None = None
+        """The current tube, as prepared (:class:`pft.tubes.PreparedTube`), or None."""
         self.tube_id = ""
         self.nq, self.nv = int(robot.model.nq), int(robot.model.nv)
         self._limits: safety.JointBounds = robot.limits
@@ -401,6 +476,22 @@ class DaemonCore:
         """This run's epoch, on every command (``pft.command/2``), drawn at start."""
         self.seq = 0
         """The sequence number of the last command sent (1, 2, ...)."""
+        self.lock = threading.RLock()
+        """Held while a command or status is made and sent (the loop's and the guard's)."""
+        self.emit: Callable[[bytes | None, bytes], None] | None = None
+        """Sends a command (None: none) and a status, under :attr:`lock`; set by the loop."""
+        self.busy_since: float | None = None
+        """When the loop began the tick (or tube switch) it is in (``time.monotonic()``)."""
+        self.last_command_time: float | None = None
+        """When the last command was made (``time.monotonic()``)."""
+        self.overrun = False
+        """The guard braked during the tick in progress (its command is dropped)."""
+        self.failed_tube: str | None = None
+        """The id of the current tube when the solver could not be set up for it."""
+        self.peek_stamp: Callable[[], float | None] | None = None
+        """The stamp of the newest state waiting in the inbox (set by the loop), or None."""
+        self.tube_prepare_ms: float | None = None
+        """How long the current tube took to prepare [ms] (in the preparer process)."""
         self._logged_mode: str | None = None
         """The mode the log last reported (:meth:`_log_mode`)."""
         self._logged_at: float | None = None
@@ -408,51 +499,91 @@ class DaemonCore:
 
     # ------------------------------------------------------------------ inputs
 
-    def prepare_tube(self, payload: bytes, source: str) -> tuple[Any, Any, Exception | None]:
-        """Parse and check a tube payload, in any thread: (tube, checked data, error)."""
-        from executor.tube import check_tube
-        from learner.io.tube_file import tube_from_json
-        from pft.tubes import tube_spec
+    def admit_tube(self, payload: bytes, source: str) -> PreparedTube | None:
+        """The first look at a tube payload, in the loop: recorded, and its size checked.
 
+        Returns:
+            None when the payload may be prepared (:func:`pft.tubes.prepare_tube`), else the
+            rejection (over the cap) to hand to :meth:`offer_prepared`.
+        """
         if self.recording is not None:
             self.recording.tube(payload)
         try:
             bus.check_payload_size("tube", len(payload))
-            tube = tube_from_json(payload, source)
-            return tube, check_tube(tube_spec(tube)), None
-        except (LearnerError, ExecutorError, PftError) as exc:
-            return None, None, exc
+        except bus.PayloadTooLarge as exc:
+            return PreparedTube(source, None, 0, 0.0, str(exc), 0.0)
+        return None
 
-    def offer_prepared(self, tube: Any, data: Any, error: Exception | None) -> bool:
-        """Make a prepared tube current (:meth:`prepare_tube`); on an error keep the current."""
+    def build_controller(self, prepared: PreparedTube) -> tuple[Controller | None, str | None]:
+        """The controller for a first tube (off the control loop): (controller, error)."""
+        if prepared.data is None:
+            return None, prepared.error
         try:
-            if error is not None:
-                raise error
-            if self.controller is None:
-                self.controller = self.factory(self.robot, tube)
-            else:
-                self.controller.set_tube(data)
-        except (LearnerError, ExecutorError, PftError) as exc:
-            self.counts["tubes_rejected"] += 1
-            self.tube_rejected = str(exc)
-            self.problem = f"tube rejected, keeping {self.tube_id or 'no tube'}: {exc}"
-            self.rejections.rejected(self.keys.tube, self.problem, logging.ERROR)
-            return False
-        self.tube = tube
-        self.tube_id = tube.id()
-        self.counts["tubes"] += 1
-        if self.problem is not None and self.problem.startswith("tube rejected"):
-            self.problem = None
-        log.info("tube %s accepted: %d steps, %.1f s", self.tube_id, tube.n_steps, tube.duration)
-        return True
+            return self.factory(self.robot, prepared.data), None
+        except (ExecutorError, PftError) as exc:
+            return None, str(exc)
 
-    def offer_tube(self, payload: bytes, source: str = "tube") -> bool:
-        """Validate a tube payload and make it current; on failure keep the current one.
+    def offer_prepared(self, prepared: PreparedTube, controller: Controller | None = None) -> bool:
+        """Make a prepared tube current; on an error keep the current one.
+
+        Args:
+            prepared: the prepared tube (:func:`pft.tubes.prepare_tube`).
+            controller: the controller built for it off the loop (:meth:`build_controller`),
+                used when there is none yet; built here when None.
 
         Returns:
             True when the tube was accepted.
         """
-        return self.offer_prepared(*self.prepare_tube(payload, source))
+        try:  # not under the lock: the guard may brake meanwhile (set_tube is the loop's)
+            if prepared.error is not None or prepared.data is None:
+                raise TubeRejected(prepared.error or "no tube data")
+            if self.controller is None:
+                if controller is None:
+                    controller, error = self.build_controller(prepared)
+                    if controller is None:
+                        raise TubeRejected(error or "no controller")
+                self.controller = controller
+            else:
+                self.controller.set_tube(prepared.data)
+        except (ExecutorError, PftError) as exc:
+            with self.lock:
+                self.counts["tubes_rejected"] += 1
+                self.tube_rejected = str(exc)
+                self.problem = f"tube rejected, keeping {self.tube_id or 'no tube'}: {exc}"
+            self.rejections.rejected(self.keys.tube, self.problem, logging.ERROR)
+            return False
+        with self.lock:
+            self.tube = prepared
+            self.tube_id = prepared.tube_id
+            self.tube_prepare_ms = prepared.prepare_ms
+            self.failed_tube = None
+            self.counts["tubes"] += 1
+            if self.problem is not None and self.problem.startswith(
+                ("tube rejected", "solver set-up failed")
+            ):
+                self.problem = None
+        log.info(
+            "tube %s accepted: %d steps, %.1f s (prepared in %.0f ms)",
+            self.tube_id,
+            prepared.n_steps,
+            prepared.duration,
+            prepared.prepare_ms,
+        )
+        return True
+
+    def offer_tube(self, payload: bytes, source: str = "tube") -> bool:
+        """Validate a tube payload in this thread and make it current (else keep the current).
+
+        The daemon's loop prepares tubes in another process instead; this is for callers
+        without one (tests, tools).
+
+        Returns:
+            True when the tube was accepted.
+        """
+        from pft.tubes import prepare_tube
+
+        rejected = self.admit_tube(payload, source)
+        return self.offer_prepared(rejected or prepare_tube(payload, source))
 
     def offer_state(self, payload: bytes, arrival: float) -> RobotState | None:
         """Decode a state payload; returns it, or None (counted and reported) when malformed."""
@@ -462,15 +593,24 @@ class DaemonCore:
             bus.check_payload_size("state", len(payload))
             state = codec.decode_state(payload, nq=self.nq, nv=self.nv)
         except (codec.CodecError, bus.PayloadTooLarge) as exc:
-            self.counts["states_rejected"] += 1
-            self.state_rejected = str(exc)
-            self.problem = f"state rejected: {exc}"
-            self.rejections.rejected(self.keys.state, self.problem)
+            self.reject_state(self.keys.state, str(exc))
+            return None
+        robot = self.robot
+        reason = implausible(
+            state,
+            robot.limits,
+            robot.joint_slice_q,
+            robot.joint_slice_v,
+            bool(robot.floating_base),
+            self.settings.state_bounds,
+        )
+        if reason is not None:
+            self.reject_state(self.keys.state, f"not a physical state: {reason}")
             return None
         return self._accept_state(state, arrival)
 
     def reject_state(self, source: str, reason: str) -> None:
-        """Count a state rejected before decoding (a ROS 2 message that is no state)."""
+        """Count a rejected state (undecodable, not physical, from the future, not a state)."""
         self.counts["states_rejected"] += 1
         self.state_rejected = reason
         self.problem = f"state rejected: {reason}"
@@ -486,6 +626,20 @@ class DaemonCore:
             # from the past: a replay, a reordering; after a stale spell any stamp re-anchors
             self.counts["states_out_of_order"] += 1
             return None
+        if last is not None and fresh and self.last_state_arrival is not None:
+            settings = self.settings
+            lead = state.stamp - last.stamp
+            allowed = settings.max_stamp_jump + settings.max_clock_rate * max(
+                0.0, arrival - self.last_state_arrival
+            )
+            if lead > allowed:
+                self.reject_state(
+                    self.keys.state,
+                    f"stamp {state.stamp:.6g} s jumps {lead:.6g} s ahead of the last state's "
+                    f"{last.stamp:.6g} s, more than the {allowed:.3g} s allowed for the time "
+                    "between their arrivals",
+                )
+                return None
         self.counts["states"] += 1
         self.last_state, self.last_state_arrival = state, arrival
         return state
@@ -527,6 +681,8 @@ class DaemonCore:
         extra["state_source"] = self.state_source
         if arrival is not None:
             extra["state_age_ms"] = 1e3 * (now - arrival)
+        if self.tube_prepare_ms is not None:
+            extra["tube_prepare_ms"] = self.tube_prepare_ms
         if self.tube_rejected is not None:
             extra["tube_rejected"] = self.tube_rejected
         if self.state_rejected is not None:
@@ -538,16 +694,125 @@ class DaemonCore:
             return dataclasses.replace(status, last_error=self.problem)
         return status
 
+    def answer(self, state: RobotState, arrival: float) -> tuple[bytes | None, bytes]:
+        """Answer a fresh state: one tick, or the braking command when the daemon brakes.
+
+        Brakes (with the reason on the status) while paused, while the current tube's solver
+        could not be set up, when the controller raises, and when the guard braked during the
+        tick (:meth:`guard`); the outputs are sent through :attr:`emit` when it is set.
+
+        Returns:
+            ``(command payload or None, status payload)``.
+        """
+        if self.controller is None:
+            raise DaemonStateError("answer() called without a tube")
+        with self.lock:
+            if self.paused:
+                self.stale = False
+                return self._send(*self.brake(state.stamp, PAUSED.replace("<robot>", self.name)))
+            if self.failed_tube is not None and self.failed_tube == self.tube_id:
+                return self._send(*self.brake(state.stamp, self.problem or "solver set-up failed"))
+            if self.stale:
+                log.info("states are back; resuming from the measured state")
+                self.stale = False
+                self.problem = None
+        self.busy_since = time.monotonic()
+        try:
+            stepped = self._step(state)
+        except SolverSetupError as exc:
+            with self.lock:
+                self.busy_since = None
+                self.overrun = False
+                self.failed_tube = self.tube_id
+                self.problem = (
+                    f"solver set-up failed for tube {self.tube_id or '(no id)'}: {exc}; "
+                    "braking and holding until a new tube"
+                )
+                log.error("robot %s: %s", self.name, self.problem)
+                return self._send(*self.brake(state.stamp, self.problem))
+        except ExecutorError as exc:
+            with self.lock:
+                self.busy_since = None
+                self.overrun = False
+                self.problem = f"controller failed: {type(exc).__name__}: {exc}"
+                log.error(self.problem)
+                return self._send(*self.brake(state.stamp, self.problem))
+        with self.lock:
+            self.busy_since = None
+            if self.overrun:  # the guard braked meanwhile: this tick's command is too late
+                self.overrun = False
+                self._note(self.last_command)
+                ms = 1e3 * (time.monotonic() - arrival)
+                reason = f"late tick: {ms:.0f} ms from the state to its answer; braking"
+                last = self.last_command  # (the guard's may answer a newer state)
+                stamp = state.stamp if last is None else max(state.stamp, last.stamp)
+                return self._send(*self.brake(stamp, reason))
+            command, status = self._finish(state, arrival, *stepped)
+            if self.problem is not None and not self.problem.startswith("tube rejected"):
+                self.problem = None  # reported on this tick's status; control is back
+            return self._send(command, status)
+
+    def _send(self, command: bytes | None, status: bytes) -> tuple[bytes | None, bytes]:
+        if self.emit is not None:
+            self.emit(command, status)
+        return command, status
+
+    def guard(self, now: float) -> bool:
+        """The guard thread's check: brake when the loop is stuck in a tick (module docstring).
+
+        Returns:
+            True when it sent a braking command.
+        """
+        with self.lock:
+            since = self.busy_since
+            if since is None or self.controller is None or self.last_command is None:
+                return False
+            dt = self.settings.dt
+            quiet = now - (self.last_command_time or since)
+            # the first brake after overrun_after without a command, then one a period (the
+            # guard wakes every GUARD_FRACTION dt, so it aims that much early)
+            again = (1.0 - GUARD_FRACTION) * dt
+            busy = now - since >= GUARD_FRACTION * dt  # (a tick just begun may be quick)
+            if not busy or quiet < (again if self.overrun else self.settings.overrun):
+                return False
+            self.overrun = True
+            stamp = self.last_state.stamp if self.last_state is not None else 0.0
+            # answer the newest state waiting (the robot refuses a command answering an old
+            # one), unless it looks like a jump
+            waiting = self.peek_stamp() if self.peek_stamp is not None else None
+            if waiting is not None and stamp < waiting <= stamp + self.settings.max_stamp_jump:
+                stamp = waiting
+            reason = (
+                f"late tick: the controller has run {1e3 * (now - since):.0f} ms "
+                f"(no command for {1e3 * quiet:.0f} ms); braking"
+            )
+            self._send(*self.brake(stamp, reason, note=False))
+            return True
+
     def control(self, state: RobotState, arrival: float) -> tuple[bytes, bytes]:
-        """One tick from a fresh state: (command payload, status payload).
+        """One tick from a fresh state: (command payload, status payload), sent by the caller.
 
         Raises:
             ExecutorError: the controller raised (the caller reports it and brakes).
         """
         if self.controller is None:
             raise DaemonStateError("control() called without a tube")
+        stepped = self._step(state)
+        with self.lock:
+            return self._finish(state, arrival, *stepped)
+
+    def _step(self, state: RobotState) -> tuple[float, Command, Status]:
+        """The controller's tick: (its start, the command, the status)."""
+        if self.controller is None:
+            raise DaemonStateError("a tick without a tube")
         start = time.monotonic()
         command, status = self.controller.step(state)
+        return start, command, status
+
+    def _finish(
+        self, state: RobotState, arrival: float, start: float, command: Command, status: Status
+    ) -> tuple[bytes, bytes]:
+        """A tick's outputs: the last limit check, the number, the bytes."""
         if self.problem is not None and self.problem.startswith(_CLEARED_BY_CONTROL):
             self.problem = None  # control is back
         if self.last_command is not None:  # the last check, against the command last sent
@@ -565,6 +830,7 @@ class DaemonCore:
         now = time.monotonic()
         self.last_command, self.last_status = command, status
         self._command_times.append(now)
+        self.last_command_time = now
         extra = self._extra(start, arrival)
         extra["daemon_ms"] = 1e3 * (now - arrival)
         return command_bytes, self._encode_status(self._with_problem(status), extra)
@@ -617,13 +883,14 @@ class DaemonCore:
             status.last_error or "unreachable",
         )
 
-    def brake(self, stamp: float, reason: str) -> tuple[bytes | None, bytes]:
+    def brake(self, stamp: float, reason: str, note: bool = True) -> tuple[bytes | None, bytes]:
         """A braking command (None before any command) and a ``decelerating`` status.
 
         The executor's braking rule (:func:`executor.safety.braking_command`) from the last
         command sent: its velocity targets scaled towards zero with one common factor, none
         by more than ``a_max * dt``, and its position targets advanced by the new velocities
-        over ``dt``, clipped to the position limits.
+        over ``dt``, clipped to the position limits. With ``note`` the controller is told
+        (``note_command``); the guard, braking while the controller is in a tick, does not.
         """
         dt = self.settings.dt
         self.problem = reason
@@ -639,9 +906,11 @@ class DaemonCore:
                 Command(stamp=stamp, q_target=q1, v_target=v1, gripper_closed=gripper)
             )
             self.last_command = command
-            self._note(command)
+            if note:
+                self._note(command)
             command_bytes = codec.encode_command(command)
-            self._command_times.append(time.monotonic())
+            self.last_command_time = time.monotonic()
+            self._command_times.append(self.last_command_time)
         status = self._status("decelerating", stamp, gripper)
         now = time.monotonic()
         return command_bytes, self._encode_status(status, self._extra(now, self.last_state_arrival))
@@ -651,10 +920,10 @@ class DaemonCore:
         self.seq += 1
         return dataclasses.replace(command, seq=self.seq, epoch=self.epoch)
 
-    def _note(self, command: Command) -> None:
+    def _note(self, command: Command | None) -> None:
         """Tell the controller which command was sent instead of its own."""
         note = getattr(self.controller, "note_command", None)
-        if note is not None:
+        if note is not None and command is not None:
             note(command)
 
     def _status(self, mode: Any, stamp: float, gripper: bool) -> Status:
@@ -686,6 +955,10 @@ class DaemonCore:
 
 class DaemonStateError(PftError):
     """The daemon was driven out of order (a programming error of its caller)."""
+
+
+class TubeRejected(PftError):
+    """A tube payload was not accepted (the message says why)."""
 
 
 def run_daemon(
@@ -792,11 +1065,14 @@ def run_daemon(
 def _query_tube(
     session: zenoh.Session, keys: bus.Keys, core: DaemonCore, timeout: float, slot: Slot
 ) -> None:
-    """Ask the learner for the current tube once (unless one arrived already)."""
+    """Ask the learner for the current tube once (unless one arrived already).
+
+    The reply goes into the tube slot like a published tube: the loop has it prepared.
+    """
     for reply in session.get(keys.tube, timeout=timeout):
         sample = reply.ok
         if sample is not None and slot.received == 0:
-            core.offer_tube(sample.payload.to_bytes(), f"query {keys.tube}")
+            slot.put(sample.payload.to_bytes())
             return
 
 
@@ -827,102 +1103,100 @@ def _loop(
     # A tube put before this session's subscription reached the router is lost to it: until a
     # tube is in hand, ask the learner's queryable again every tube_query_timeout.
     next_ask = time.monotonic() + settings.tube_query_timeout
-    ready: list[tuple[Any, Any, Exception | None]] = []
+    ready: list[tuple[PreparedTube, Controller | None]] = []
     ready_lock = threading.Lock()
+    building = threading.Lock()
 
-    def prepare() -> None:  # tubes are parsed and checked here, never in the control loop
-        next_tube = -math.inf
-        while not flag.is_set():
-            delay = next_tube - time.monotonic()
-            flag.wait(POLL_PERIOD if delay <= 0 else min(POLL_PERIOD, delay))
-            if time.monotonic() < next_tube:
-                continue
-            tube = tube_slot.take()
-            if tube is None:
-                continue
-            result = core.prepare_tube(tube[0], "pft tube")
-            with ready_lock:
-                ready.append(result)
-            wake.set()
-            next_tube = time.monotonic() + settings.min_tube_interval
+    def on_ready(prepared: PreparedTube) -> None:  # the preparer's thread, never the loop
+        controller = None
+        if prepared.data is not None and core.controller is None:
+            with building:  # the first tube's controller is built here, off the loop
+                if core.controller is None:
+                    controller, error = core.build_controller(prepared)
+                    if controller is None:
+                        prepared = dataclasses.replace(prepared, data=None, error=error)
+        with ready_lock:
+            ready.append((prepared, controller))
+        wake.set()
 
-    worker = threading.Thread(target=prepare, name="pft-tube-worker", daemon=True)
-    worker.start()
+    def guard() -> None:  # brakes when the loop is stuck in a tick
+        period = min(POLL_PERIOD, GUARD_FRACTION * settings.dt)
+        while not flag.wait(period):
+            core.guard(time.monotonic())
+
+    core.emit = out.send
+    core.peek_stamp = state_slot.newest_stamp
+    sys.setswitchinterval(SWITCH_INTERVAL)
+    preparer = TubePreparer(on_ready, settings.min_tube_interval)
+    guard_thread = threading.Thread(target=guard, name="pft-tick-guard", daemon=True)
+    guard_thread.start()
     gc.collect()
     gc.freeze()  # the model, the solver, the modules: no full collection walks them again
-    while not flag.is_set():
-        wake.clear()
-        if core.controller is None and time.monotonic() >= next_ask:
-            ask_for_tube()
-            next_ask = time.monotonic() + settings.tube_query_timeout
-        with ready_lock:
-            results, ready[:] = list(ready), []
-        for result in results:
-            first = core.controller is None
-            core.offer_prepared(*result)
-            if first and core.controller is not None:
-                gc.collect()
-                gc.freeze()
-        pause = None if pause_slot is None else pause_slot.take()
-        if pause is not None:
-            core.offer_pause(pause[0])
-        fresh = None
-        state = None
-        if out.ros is not None:
-            out.ros.take_rejections()
-        for payload, arrival in state_slot.take_all():
-            decoded = core.offer_state(payload, arrival)
-            if decoded is not None:
-                fresh, state = (payload, arrival), decoded
-        now = time.monotonic()
-        if fresh is not None and state is not None and core.controller is not None and core.paused:
-            core.stale = False
-            brake_cmd, status = core.brake(state.stamp, PAUSED.replace("<robot>", core.name))
-            if brake_cmd is not None:
-                out.command(brake_cmd)
-            out.status(status)
-            next_brake = now + settings.dt
-        elif fresh is not None and state is not None and core.controller is not None:
-            if core.stale:
-                log.info("states are back; resuming from the measured state")
-                core.stale = False
-                core.problem = None
-            try:
-                command, status = core.control(state, fresh[1])
-            except ExecutorError as exc:
-                core.problem = f"controller failed: {type(exc).__name__}: {exc}"
-                log.error(core.problem)
-                brake_cmd, status = core.brake(state.stamp, core.problem)
-                if brake_cmd is not None:
-                    out.command(brake_cmd)
-            else:
-                out.command(command)
-                if core.problem is not None and not core.problem.startswith("tube rejected"):
-                    core.problem = None  # reported on this tick's status; control is back
-            out.status(status)
-            next_brake = now + settings.dt
-        elif core.last_state_arrival is not None and core.controller is not None:
-            age = now - core.last_state_arrival
-            if age > settings.max_state_age and now >= next_brake:
+    try:
+        while not flag.is_set():
+            wake.clear()
+            if core.controller is None and time.monotonic() >= next_ask:
+                ask_for_tube()
+                next_ask = time.monotonic() + settings.tube_query_timeout
+            tube = tube_slot.take()
+            if tube is not None:
+                rejected = core.admit_tube(tube[0], "pft tube")
+                if rejected is None:
+                    preparer.submit(tube[0], "pft tube")
+                else:
+                    core.offer_prepared(rejected)
+            with ready_lock:
+                results, ready[:] = list(ready), []
+            for prepared, controller in results:
+                first = core.controller is None
+                core.busy_since = time.monotonic()
+                try:
+                    core.offer_prepared(prepared, controller)
+                finally:
+                    core.busy_since = None
+                if first and core.controller is not None:
+                    gc.collect()
+                    gc.freeze()
+            pause = None if pause_slot is None else pause_slot.take()
+            if pause is not None:
+                core.offer_pause(pause[0])
+            fresh = None
+            state = None
+            if out.ros is not None:
+                out.ros.take_rejections()
+            for payload, arrival in state_slot.take_all():
+                decoded = core.offer_state(payload, arrival)
+                if decoded is not None:
+                    fresh, state = (payload, arrival), decoded
+            now = time.monotonic()
+            if fresh is not None and state is not None and core.controller is not None:
+                core.answer(state, fresh[1])
+                next_brake = time.monotonic() + settings.dt
+            elif core.last_state_arrival is not None and core.controller is not None:
+                age = now - core.last_state_arrival
+                if age > settings.max_state_age and now >= next_brake:
+                    stamp = core.last_state.stamp if core.last_state is not None else 0.0
+                    reason = (
+                        f"state stale: newest is {1e3 * age:.0f} ms old "
+                        f"(limit {1e3 * settings.max_state_age:.0f} ms); decelerating"
+                    )
+                    with core.lock:
+                        if not core.stale:
+                            log.warning(reason)
+                            core.stale = True
+                        core._send(*core.brake(stamp, reason))
+                    next_brake = now + settings.dt
+            if (core.controller is None or core.last_state_arrival is None) and now >= next_idle:
                 stamp = core.last_state.stamp if core.last_state is not None else 0.0
-                reason = (
-                    f"state stale: newest is {1e3 * age:.0f} ms old "
-                    f"(limit {1e3 * settings.max_state_age:.0f} ms); decelerating"
-                )
-                if not core.stale:
-                    log.warning(reason)
-                    core.stale = True
-                brake_cmd, status = core.brake(stamp, reason)
-                if brake_cmd is not None:
-                    out.command(brake_cmd)
-                out.status(status)
-                next_brake = now + settings.dt
-        if (core.controller is None or core.last_state_arrival is None) and now >= next_idle:
-            stamp = core.last_state.stamp if core.last_state is not None else 0.0
-            out.status(core.idle_status(stamp))
-            next_idle = now + settings.idle_status_period
-        core.rejections.flush(now)
-        wake.wait(POLL_PERIOD)
+                with core.lock:
+                    out.status(core.idle_status(stamp))
+                next_idle = now + settings.idle_status_period
+            core.rejections.flush(now)
+            wake.wait(POLL_PERIOD)
+    finally:
+        preparer.close()
+        core.emit = None
+        core.peek_stamp = None
     core.rejections.flush(final=True)
 
 
@@ -952,6 +1226,12 @@ class _Outputs:
             self.core.recording.command(data)
         if self.ros is not None and self.core.last_command is not None:
             self.ros.publish_command(self.core.last_command)
+
+    def send(self, command: bytes | None, status: bytes) -> None:
+        """Put a command (unless None), then a status."""
+        if command is not None:
+            self.command(command)
+        self.status(status)
 
     def status(self, data: bytes) -> None:
         """Put a status on ``pft/<robot>/status`` (and as ROS 2 diagnostics)."""

@@ -26,8 +26,9 @@ share the test's interpreter, GIL or scheduling:
 - ``flood``: puts payload files on a key at a fixed rate, round-robin.
 - ``garbage``: puts malformed payloads of every kind on the daemon's inputs at a fixed rate.
 - ``daemon``: the executor daemon with the real MPC executor, whose solver is made to fail
-  (OSQP capped at one iteration), to run out of time (a deadline of 1 us) or to raise, on every
-  tick of given windows (offsets from the first tick in mode ``tracking``).
+  (OSQP capped at one iteration), to run out of time (a deadline of 1 us), to raise, or to
+  take 0.3 s (Python work, holding the interpreter between its switches), on every tick of
+  given windows (offsets from the first tick in mode ``tracking``).
 
 Each command-line helper writes a JSON report of what it did when it stops (``--report``).
 """
@@ -700,13 +701,18 @@ def run_garbage(args: argparse.Namespace) -> int:
 # ------------------------------------------------------------------------------- solver faults
 
 
+SLOW_TICK = 0.3
+"""How long a tick of a ``slow`` fault window computes before the executor's own tick [s]."""
+
+
 @dataclass(frozen=True)
 class SolverFault:
     """A window of ticks on which the solver is made to misbehave.
 
     Attributes:
         kind: "fail" (OSQP capped at one iteration, its answer refused), "timeout" (a deadline
-            of 1 us: every solve is late) or "raise" (the controller raises an ExecutorError).
+            of 1 us: every solve is late), "raise" (the controller raises an ExecutorError)
+            or "slow" (every tick first spends :data:`SLOW_TICK` seconds computing).
         start: offset of the window from the first ``tracking`` tick [s] of state stamps.
         length: duration of the window [s].
     """
@@ -719,8 +725,8 @@ class SolverFault:
     def parse(cls, text: str) -> SolverFault:
         """``KIND:START:LENGTH``, e.g. ``fail:1.0:1.5``."""
         kind, start, length = text.split(":")
-        if kind not in ("fail", "timeout", "raise"):
-            raise argparse.ArgumentTypeError(f"fault kind {kind!r}: fail, timeout or raise")
+        if kind not in ("fail", "timeout", "raise", "slow"):
+            raise argparse.ArgumentTypeError(f"fault kind {kind!r}: fail, timeout, raise, slow")
         return cls(kind, float(start), float(length))
 
 
@@ -765,7 +771,7 @@ class FaultyController:
 
     def step(self, state: RobotState) -> tuple[Command, Status]:
         """One tick of the executor, inside or outside a fault window."""
-        from executor.errors import SolverSetupError
+        from executor.errors import ExecutorError
 
         k = self._active(state.stamp)
         kind = self.faults[k].kind if k is not None else None
@@ -776,7 +782,11 @@ class FaultyController:
             w["ticks"] += 1
         self._cap_solver(kind == "fail")
         if kind == "raise":
-            raise SolverSetupError(f"injected fault at stamp {state.stamp:.3f} s")
+            raise ExecutorError(f"injected fault at stamp {state.stamp:.3f} s")
+        if kind == "slow":
+            end = time.perf_counter() + SLOW_TICK
+            while time.perf_counter() < end:
+                sum(range(1000))
         if kind == "timeout":
             self.executor.config = dataclasses.replace(self.config, deadline_ms=1e-3)
         else:
@@ -798,14 +808,14 @@ def run_faulty_daemon(args: argparse.Namespace) -> int:
     from executor.config import ExecutorConfig
     from executor.controller import Executor
     from pft.services.executor import DaemonSettings, run_daemon
-    from pft.tubes import tube_spec
+    from pft.tubes import data_spec
 
     logging.basicConfig(level="INFO", format="%(asctime)s %(name)s %(levelname)s %(message)s")
     config = ExecutorConfig(dt=DT)
     made: list[FaultyController] = []
 
-    def factory(robot: Any, tube: Any) -> FaultyController:
-        made.append(FaultyController(Executor(robot, tube_spec(tube), config), args.fault))
+    def factory(robot: Any, data: Any) -> FaultyController:
+        made.append(FaultyController(Executor(robot, data_spec(data), config), args.fault))
         return made[-1]
 
     flag = bus.StopFlag().install()

@@ -18,6 +18,7 @@ import json
 import time
 
 import faultnet as fn
+import numpy as np
 import pytest
 import zenoh
 
@@ -114,4 +115,92 @@ def test_payloads_beyond_the_cap_and_beyond_the_transport_limit(scenes, tmp_path
         f"dropped by the daemon's transport (limit {bus.max_message_size()} bytes), link kept; "
         f"valid tube switched to {t_switch - t_valid:.2f} s after its put; commands per 1-s "
         f"window {min(hz)}-{max(hz)}, largest gap {1e3 * gap:.0f} ms"
+    )
+
+
+def largest_tube(tube, offset=0.0):
+    """``tube`` resampled to the most steps the format allows, with an orientation per step,
+    padded with spaces to just under the tube cap: the most a valid tube can cost a reader."""
+    from learner.io.tube_file import tube_to_json
+    from learner.tube import MAX_STEPS, Tube
+
+    n = MAX_STEPS
+    u = np.linspace(0.0, tube.n_steps - 1.0, n)
+    i0 = np.minimum(u.astype(np.int64), tube.n_steps - 2)
+    f = u - i0
+    mean = (1 - f)[:, None] * tube.mean[i0] + f[:, None] * tube.mean[i0 + 1]
+    mean[:, 0] += offset
+    cov = (1 - f)[:, None, None] * tube.covariance[i0] + f[:, None, None] * tube.covariance[i0 + 1]
+    contact = tube.contact[np.rint(u).astype(np.int64)]
+    keys = sorted({0, n - 1, *(k for k in range(1, n) if contact[k] != contact[k - 1])})
+    angle = np.linspace(0.0, 0.5, n)
+    quat = np.stack([np.cos(angle / 2), np.zeros(n), np.zeros(n), np.sin(angle / 2)], axis=1)
+    big = Tube(
+        label=tube.label, dt=tube.duration / (n - 1), frame=tube.frame, mean=mean,
+        covariance=cov, contact=contact, key_steps=keys, variables=[],
+        environment=tube.environment, n_demonstrations=tube.n_demonstrations,
+        created=tube.created,
+        orientation={
+            "kind": "quaternion", "mean": quat.tolist(),
+            "covariance": np.repeat((1e-3 * np.eye(3))[None], n, axis=0).tolist(),
+        },
+    )  # fmt: skip
+    payload = tube_to_json(big)
+    return big, payload + b" " * (bus.PAYLOAD_CAPS["tube"] - len(payload) - 1024)
+
+
+def test_the_largest_valid_tube_does_not_starve_the_control_loop(scenes, tmp_path):
+    """The bar of issue 14: the largest tube the caps allow, put every 0.5 s while the
+    executor runs, is switched to, and the commands keep their period."""
+    first, _ = scenes
+    robot = robot_models.load("athlete")
+    big = [largest_tube(first.tube), largest_tube(first.tube, 0.001)]
+    ids = [t.id() for t, _ in big]
+    assert len(big[0][1]) <= bus.PAYLOAD_CAPS["tube"] and ids[0] != ids[1]
+    block = zenoh.CongestionControl.BLOCK
+    with LoopbackSystem(tmp_path / "logs") as system:
+        session = system.session
+        rec = fn.Recorder(session)
+        fn.serve_tube(session, first.tube_bytes)
+        system.start("sim", fn.sim_argv(system.port, first))
+        system.start("executor", fn.executor_argv(system.port))
+        system.wait_alive(["robot", "executor"], timeout=60.0)
+        rec.wait_status(fn.tracking, timeout=60.0, what="tracking")
+        time.sleep(1.0)
+        t_quiet = time.monotonic()
+        time.sleep(4.0)
+        t0 = time.monotonic()
+        puts = 0
+        while time.monotonic() - t0 < 8.0:
+            session.put(fn.KEYS.tube, big[puts % 2][1], congestion_control=block)
+            puts += 1
+            time.sleep(max(0.0, t0 + 0.5 * puts - time.monotonic()))
+        _, switched = rec.wait_status(
+            lambda m: m.status.tube_id in ids, timeout=30.0, since=t0, what="a switch"
+        )
+        time.sleep(1.0)
+        t_end = time.monotonic()
+        assert system.running("executor") and system.running("sim")
+        system.stop_cleanly("executor", within=2.0)
+    quiet_gap = max(fn.gaps(rec.command_times(t_quiet, t0)))
+    times = rec.command_times(t0, t_end)
+    gap = max(fn.gaps(times))
+    hz = fn.rate_windows(times, t0, t_end)
+    messages = [m for _, m in rec.status_messages(t0)]
+    assert switched.extra["tubes_rejected"] == 0
+    assert max(m.extra["tubes"] for m in messages) >= 2
+    # the bar: no gap of more than two periods (on a loaded machine the link itself may add
+    # a few ms: then no gap beyond the one measured without the tubes, plus half a period)
+    assert gap <= max(2 * fn.DT, quiet_gap + 0.5 * fn.DT), (gap, quiet_gap)
+    assert min(hz) >= 45, hz
+    stale = [m for m in messages if "state stale" in (m.status.last_error or "")]
+    assert stale == []
+    check = fn.check_commands(rec.command_list(t0, t_end), robot.limits)
+    assert check.within_limits(), check.worst
+    print(
+        f"FIGURE largest tube: {len(big[0][1])} bytes, 10,000 steps, put {puts} times every "
+        f"0.5 s; switched to {switched.status.tube_id} (prepared in "
+        f"{switched.extra.get('tube_prepare_ms', float('nan')):.0f} ms); largest gap between "
+        f"commands {1e3 * gap:.0f} ms ({1e3 * quiet_gap:.0f} ms before the tubes), commands "
+        f"per 1-s window {min(hz)}-{max(hz)}"
     )
