@@ -22,12 +22,18 @@ Every defect is reported as one :class:`~learner.errors.DemonstrationError` nami
 the 1-based line (the header is line 1) and the column. Surrounding spaces in cells are
 ignored, a UTF-8 byte-order mark is accepted, and blank lines are skipped. Files larger than
 :data:`DEFAULT_MAX_BYTES` (or the reader's ``max_bytes``) are rejected before they are read.
+
+A file cut short reads as a valid, shorter demonstration when it was cut at a row boundary:
+:func:`truncation_warnings` says which demonstrations of a set look cut short (no final line
+break, far fewer samples or a far shorter duration than the others), for the caller to report
+or refuse (``pft learn --strict``).
 """
 
 from __future__ import annotations
 
 import csv
 import io
+import os
 import re
 from collections.abc import Sequence
 from pathlib import Path
@@ -572,7 +578,10 @@ def _describe(points: Sequence[tuple[str, str | None]]) -> str:
 
 
 def read_demo_sets(
-    train_dir: str | Path, *, max_bytes: int = DEFAULT_MAX_BYTES
+    train_dir: str | Path,
+    *,
+    max_bytes: int = DEFAULT_MAX_BYTES,
+    skipped: dict[str, DemonstrationError] | None = None,
 ) -> dict[str, list[Demonstration]]:
     """Read every demonstration set below ``train_dir``.
 
@@ -582,12 +591,15 @@ def read_demo_sets(
     Args:
         train_dir: the folder ``DEMOS/``.
         max_bytes: the size cap of each file [bytes] (see :func:`read_demonstration`).
+        skipped: when given, a set that cannot be read is left out and its error stored here
+            (label -> error) instead of raised.
 
     Returns:
         label -> demonstrations, labels sorted.
 
     Raises:
-        DemonstrationError: ``train_dir`` is missing, has no set, or a set is malformed.
+        DemonstrationError: ``train_dir`` is missing, has no set, or a set is malformed (with
+            ``skipped``: no set could be read).
     """
     root = Path(train_dir)
     if not root.is_dir():
@@ -595,7 +607,14 @@ def read_demo_sets(
     sets = {}
     for sub in sorted(root.iterdir()):
         if sub.is_dir() and not sub.name.startswith(".") and any(sub.glob("*.csv")):
-            sets[sub.name] = read_demo_set(sub, max_bytes=max_bytes)
+            try:
+                sets[sub.name] = read_demo_set(sub, max_bytes=max_bytes)
+            except DemonstrationError as exc:
+                if skipped is None:
+                    raise
+                skipped[sub.name] = exc
+    if not sets and skipped:
+        raise next(iter(skipped.values()))
     if not sets:
         raise DemonstrationError(
             str(train_dir), "no demonstration sets: expected subfolders <label>/*.csv"
@@ -603,10 +622,62 @@ def read_demo_sets(
     return sets
 
 
+TRUNCATED_RATIO = 0.5
+"""A demonstration of a set shorter than this fraction of the set's median (in samples or in
+time) looks cut short (:func:`truncation_warnings`)."""
+
+
+def truncation_warnings(demos: Sequence[Demonstration]) -> list[str]:
+    """Why demonstrations look cut short: one line each, naming the file.
+
+    A file whose last byte is not a line break (every writer ends its last row with one: the
+    last row may be cut mid-way, at a cell boundary), and, in a set of three or more, a
+    demonstration with fewer than :data:`TRUNCATED_RATIO` of the set's median number of
+    samples or of its median duration (a file cut at a row boundary reads as a valid, shorter
+    demonstration).
+
+    Args:
+        demos: one demonstration set (``path`` of each set when read from a file).
+
+    Returns:
+        The warnings, in the order of ``demos``; empty when nothing looks truncated.
+    """
+    out: list[str] = []
+    rows = np.array([d.n_samples for d in demos], dtype=float)
+    durations = np.array([float(d.t[-1] - d.t[0]) for d in demos])
+    many = len(demos) >= 3
+    for k, demo in enumerate(demos):
+        where = demo.path or demo.name
+        reasons = []
+        if demo.path:
+            try:
+                with open(demo.path, "rb") as f:
+                    f.seek(-1, os.SEEK_END)
+                    if f.read(1) != b"\n":
+                        reasons.append("the file does not end with a line break")
+            except OSError:
+                pass
+        if many:
+            others_rows = float(np.median(np.delete(rows, k)))
+            others_t = float(np.median(np.delete(durations, k)))
+            if rows[k] < TRUNCATED_RATIO * others_rows:
+                reasons.append(
+                    f"{int(rows[k])} samples, against a median of {others_rows:g} in the others"
+                )
+            if durations[k] < TRUNCATED_RATIO * others_t:
+                reasons.append(
+                    f"{durations[k]:.3g} s long, against a median of {others_t:.3g} s in the others"
+                )
+        if reasons:
+            out.append(f"{where}: looks truncated: {'; '.join(reasons)}")
+    return out
+
+
 __all__ = [
     "DEFAULT_MAX_BYTES",
     "MIN_QUATERNION_NORM",
     "POINT_NAME",
+    "TRUNCATED_RATIO",
     "check_demonstration",
     "demonstration_columns",
     "demonstration_to_csv",
@@ -614,5 +685,6 @@ __all__ = [
     "read_demo_set",
     "read_demo_sets",
     "read_demonstration",
+    "truncation_warnings",
     "write_demonstration",
 ]
