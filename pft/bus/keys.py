@@ -17,7 +17,7 @@ from pft.bus.errors import InvalidName, PayloadTooLarge
 PREFIX: Final = "pft"
 """First chunk of every key expression of the project."""
 
-TOPICS: Final = ("tube", "environment", "state", "command", "status", "disturb", "sim")
+TOPICS: Final = ("tube", "environment", "state", "command", "status", "disturb", "sim", "pause")
 """The data topics under ``pft/<robot>/``."""
 
 ROLES: Final = ("learner", "executor", "robot", "operator", "router", "demo")
@@ -34,6 +34,7 @@ PAYLOAD_CAPS: Final[dict[str, int]] = {
     "status": 64 * _KiB,
     "disturb": 64 * _KiB,
     "sim": 64 * _KiB,
+    "pause": 1 * _KiB,
 }
 """Largest accepted payload per topic [bytes] (how they were sized: ``docs/bus.md``)."""
 
@@ -94,6 +95,11 @@ class Keys:
     def sim(self) -> str:
         """``pft/<robot>/sim``: facts of the simulated robot (not on a real robot)."""
         return self.topic("sim")
+
+    @property
+    def pause(self) -> str:
+        """``pft/<robot>/pause``: pause or resume the executor (``pft.pause/1``)."""
+        return self.topic("pause")
 
     def alive(self, role: str) -> str:
         """Liveliness key ``pft/alive/<robot>/<role>`` of one of :data:`ROLES`."""
