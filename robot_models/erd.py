@@ -106,3 +106,17 @@ def srdf_disabled_collisions(path: Path) -> tuple[tuple[str, str], ...]:
             raise ModelFileError(str(path), "a <disable_collisions> lacks link1 or link2")
         pairs.append((a, b))
     return tuple(pairs)
+
+
+def package_dirs() -> tuple[Path, Path]:
+    """Where the ``package://`` URIs of example-robot-data's URDFs resolve.
+
+    Its URDFs use both ``package://example-robot-data/robots/<robot>_description/...``
+    (resolved against the ``share`` directory) and ``package://<robot>_description/...``
+    (resolved against ``robots/``).
+
+    Raises:
+        ModelFileError: when the distribution is not installed.
+    """
+    robots = robots_dir()
+    return robots.parent.parent, robots

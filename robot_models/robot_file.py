@@ -283,6 +283,8 @@ class _Reader:
             if not p.is_dir():
                 raise self.error("package_dirs", f"no such directory: {p}")
             package_dirs.append(p)
+        if not package_dirs and str(urdf_s).startswith(ERD_PREFIX):
+            package_dirs.extend(erd.package_dirs())  # its meshes, by default
         srdf = self.file("srdf", self.string("srdf")) if "srdf" in self.raw else None
         base = self.string("base")
         if base not in ("fixed", "floating"):

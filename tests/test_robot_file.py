@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import robot_models
-from robot_models import Kinematics, RobotFileError, UnknownRobot, load
+from robot_models import Kinematics, RobotFileError, UnknownRobot, erd, load
 from robot_models.erd import robot_file
 from robot_models.robot_file import CONTINUOUS_RANGE, DEFAULT_ACCELERATION, read_robot_file
 
@@ -58,6 +58,7 @@ def test_a_user_file_for_an_arm_loads_with_its_name_and_defaults(tmp_path):
     q = robot.configuration("ready")
     assert q.tolist() == [0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]  # unnamed joints are 0
     assert robot.limits.a_max.tolist() == [DEFAULT_ACCELERATION] * 6
+    assert robot.package_dirs == erd.package_dirs()  # its meshes resolve
     assert robot.limits.v_max == pytest.approx([3.15] * 3 + [3.2] * 3)  # the URDF's
     # the same model as the shipped UR5
     kin_a, kin_b = Kinematics(robot), Kinematics(load("ur5"))

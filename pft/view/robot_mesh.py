@@ -20,8 +20,8 @@ Which geometry (``geometry``):
   visual triangles), every other one shows its visual geometry; ATHLETE's generated URDF has
   primitive shapes only.
 
-Meshes are found through the robot file's ``package_dirs`` and example-robot-data's share
-folder (its URDFs name ``package://example-robot-data/robots/...``).
+Meshes are found through the robot's ``package_dirs`` (for an ``erd:`` URDF, example-robot-data's
+own folders unless the robot file names others).
 """
 
 from __future__ import annotations
@@ -76,16 +76,8 @@ class Part:
 
 
 def _package_dirs(robot: Robot) -> list[str]:
-    dirs = [str(p) for p in robot.package_dirs]
-    try:
-        from robot_models.erd import robots_dir
-
-        share = robots_dir().parent.parent  # .../share, above example-robot-data/robots
-        dirs.append(str(share))
-        dirs.append(str(robots_dir()))
-    except Exception:  # example-robot-data missing: only the robot file's own folders
-        pass
-    return dirs
+    """The robot file's package directories (example-robot-data's for an ``erd:`` URDF)."""
+    return [str(p) for p in robot.package_dirs]
 
 
 # ---------------------------------------------------------------- primitive tessellation
