@@ -25,7 +25,7 @@ ignored, a UTF-8 byte-order mark is accepted, and blank lines are skipped. Files
 
 A file cut short reads as a valid, shorter demonstration when it was cut at a row boundary:
 :func:`truncation_warnings` says which demonstrations of a set look cut short (no final line
-break, far fewer samples or a far shorter duration than the others), for the caller to report
+break, far fewer samples and a far shorter duration than the others), for the caller to report
 or refuse (``pft learn --strict``).
 """
 
@@ -623,18 +623,19 @@ def read_demo_sets(
 
 
 TRUNCATED_RATIO = 0.5
-"""A demonstration of a set shorter than this fraction of the set's median (in samples or in
-time) looks cut short (:func:`truncation_warnings`)."""
+"""A demonstration of a set shorter than this fraction of the others' median both in samples
+and in time looks cut short (:func:`truncation_warnings`)."""
 
 
 def truncation_warnings(demos: Sequence[Demonstration]) -> list[str]:
     """Why demonstrations look cut short: one line each, naming the file.
 
-    A file whose last byte is not a line break (every writer ends its last row with one: the
-    last row may be cut mid-way, at a cell boundary), and, in a set of three or more, a
+    A CSV file whose last byte is not a line break (every writer ends its last row with one:
+    the last row may be cut mid-way, at a cell boundary), and, in a set of three or more, a
     demonstration with fewer than :data:`TRUNCATED_RATIO` of the set's median number of
-    samples or of its median duration (a file cut at a row boundary reads as a valid, shorter
-    demonstration).
+    samples and of its median duration (a file cut at a row boundary reads as a valid, shorter
+    demonstration; both shrink, where a demonstration merely done faster or sampled more
+    sparsely differs in one).
 
     Args:
         demos: one demonstration set (``path`` of each set when read from a file).
@@ -649,7 +650,7 @@ def truncation_warnings(demos: Sequence[Demonstration]) -> list[str]:
     for k, demo in enumerate(demos):
         where = demo.path or demo.name
         reasons = []
-        if demo.path:
+        if demo.path.endswith(".csv"):
             try:
                 with open(demo.path, "rb") as f:
                     f.seek(-1, os.SEEK_END)
@@ -660,13 +661,12 @@ def truncation_warnings(demos: Sequence[Demonstration]) -> list[str]:
         if many:
             others_rows = float(np.median(np.delete(rows, k)))
             others_t = float(np.median(np.delete(durations, k)))
-            if rows[k] < TRUNCATED_RATIO * others_rows:
+            if rows[k] < TRUNCATED_RATIO * others_rows and (
+                durations[k] < TRUNCATED_RATIO * others_t
+            ):
                 reasons.append(
-                    f"{int(rows[k])} samples, against a median of {others_rows:g} in the others"
-                )
-            if durations[k] < TRUNCATED_RATIO * others_t:
-                reasons.append(
-                    f"{durations[k]:.3g} s long, against a median of {others_t:.3g} s in the others"
+                    f"{int(rows[k])} samples and {durations[k]:.3g} s, against medians of "
+                    f"{others_rows:g} samples and {others_t:.3g} s in the others"
                 )
         if reasons:
             out.append(f"{where}: looks truncated: {'; '.join(reasons)}")
