@@ -6,18 +6,24 @@ the set, then make the tube for the environment in ``ENV.json`` and write it ato
 effector position). ``--split`` first splits a set of several patterns
 (:mod:`learner.multimodel`) and uses the pattern whose demonstrations start most like the new
 scene. Prints one summary line.
+
+A demonstration that looks cut short (:func:`learner.io.demo_files.truncation_warnings`: no
+final line break, or far fewer samples or a far shorter duration than the others of its set)
+is reported on stderr, one line each, and the tube is made anyway; with ``--strict`` such a
+set is refused (exit status 2) and no tube is written.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 import numpy as np
 
 from learner.construction import DEFAULT_FLOOR_RATIO, make_pft
-from learner.errors import LearnerError, TubeConstructionError
-from learner.io.demo_files import read_demo_set
+from learner.errors import DemonstrationError, LearnerError, TubeConstructionError
+from learner.io.demo_files import read_demo_set, truncation_warnings
 from learner.io.environment_file import read_environment
 from learner.io.tube_file import write_tube
 from learner.motion_vars import DEFAULT_RELEVANCE, identify_motion_variables, scene_scale
@@ -71,18 +77,35 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="split a multi-pattern set and use the pattern nearest the new scene",
     )
+    parser.add_argument(
+        "--strict",
+        action="store_true",
+        help="refuse a set in which a demonstration looks cut short (default: warn)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
     """Make and write the tube. Returns 0.
 
     Raises:
-        DemonstrationError: the set cannot be read.
+        DemonstrationError: the set cannot be read, or (``--strict``) a demonstration looks
+            cut short.
         EnvironmentFileError: the environment cannot be read.
         MotionVariableError: the variables cannot be identified.
         TubeConstructionError: the tube cannot be made (missing object, too few demos, ...).
     """
     demos = read_demo_set(args.demos)
+    warnings = truncation_warnings(demos)
+    if warnings and getattr(args, "strict", False):
+        first = warnings[0]
+        more = f" (and {len(warnings) - 1} more)" if len(warnings) > 1 else ""
+        raise DemonstrationError(
+            first.split(": looks truncated", 1)[0],
+            f"looks truncated{first.split(': looks truncated', 1)[1]}{more}; --strict refuses "
+            "the set (remove or repair the file, or leave out --strict to learn anyway)",
+        )
+    for warning in warnings:
+        print(f"pft learn: warning: {warning}", file=sys.stderr)
     env = read_environment(args.env, allow_empty=True)
     start = None if args.start is None else np.asarray(args.start, dtype=np.float64)
     if start is not None and start.shape != (demos[0].dim,):

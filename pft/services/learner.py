@@ -49,7 +49,7 @@ from typing import Any, Final
 import zenoh
 
 from learner.demonstration import Demonstration, Environment
-from learner.errors import LearnerError, UnknownLabel
+from learner.errors import DemonstrationError, LearnerError, UnknownLabel
 from learner.io.environment_file import environment_from_json, read_environment
 from learner.io.tube_file import tube_to_json
 from learner.motion_vars import MotionVariable
@@ -130,19 +130,29 @@ class MotionModels:
         return sorted(self.sets)
 
     @classmethod
-    def learn(cls, demos: Path, progress: bool = True) -> MotionModels:
+    def learn(cls, demos: Path, progress: bool = True, label: str | None = None) -> MotionModels:
         """Read ``demos`` and identify the motion variables of every set.
 
+        A demonstration that looks cut short
+        (:func:`learner.io.demo_files.truncation_warnings`) is logged as a warning. With
+        ``label``, a set other than ``label`` that cannot be read or whose variables cannot be
+        identified is logged and left out (an unused set does not stop the service); the
+        set ``label`` itself, and without ``label`` every set, must be good.
+
         Raises:
-            DemonstrationError: a folder or file is malformed.
+            DemonstrationError: a folder or file is malformed (of the set ``label``).
             MotionVariableError: the variables of a set cannot be identified.
         """
         from tqdm import tqdm
 
-        from learner.io.demo_files import read_demo_sets
+        from learner.io.demo_files import read_demo_sets, truncation_warnings
         from learner.motion_vars import identify_motion_variables, scene_scale
 
-        sets = read_demo_sets(demos)
+        unread: dict[str, DemonstrationError] = {}
+        sets = read_demo_sets(demos, skipped=unread if label is not None else None)
+        if label is not None and label in unread:
+            raise unread[label]
+        skipped: dict[str, LearnerError] = dict(unread)
         variables = {}
         scales = {}
         bar = tqdm(
@@ -152,10 +162,21 @@ class MotionModels:
             disable=not progress,
             file=sys.stderr,
         )
-        for label, demo_list in bar:
-            bar.set_postfix_str(f"{label} ({len(demo_list)} demos)")
-            scales[label] = scene_scale(demo_list)
-            variables[label] = identify_motion_variables(demo_list, scale=scales[label])
+        for name, demo_list in bar:
+            bar.set_postfix_str(f"{name} ({len(demo_list)} demos)")
+            for warning in truncation_warnings(demo_list):
+                log.warning("set %s: %s", name, warning)
+            try:
+                scales[name] = scene_scale(demo_list)
+                variables[name] = identify_motion_variables(demo_list, scale=scales[name])
+            except LearnerError as error:
+                if label is None or name == label:
+                    raise
+                skipped[name] = error
+        for name, problem in sorted(skipped.items()):
+            log.warning("set %s left out (not the one served, %s): %s", name, label, problem)
+            sets.pop(name, None)
+            scales.pop(name, None)
         return cls(sets, variables, scales)
 
     def tube(self, label: str, env: Environment) -> Tube:
@@ -356,7 +377,9 @@ def run_learner(
     log.info("learning the motion models of %s", settings.demos)
     try:
         with flag.interrupting():
-            models = MotionModels.learn(settings.demos, progress=settings.progress)
+            models = MotionModels.learn(
+                settings.demos, progress=settings.progress, label=settings.label
+            )
             service = LearnerService(models, settings)
             first = service.adapt(initial) if initial is not None else None
     except bus.Interrupted:
