@@ -59,6 +59,8 @@ from learner.covariance import regularize_covariances
 from learner.demonstration import EFFECTOR, Demonstration, Environment, FloatArray
 from learner.dtw import dtw, dtw_weighted_mean
 from learner.errors import LearnerError, TubeConstructionError
+from learner.frame_choice import choose_frames
+from learner.frames import SegmentFrame
 from learner.keytimes import key_time_table
 from learner.motion_vars import (
     DEFAULT_ORIENTATION_THRESHOLD,
@@ -109,6 +111,8 @@ class PftBuild:
         normalized: those demonstrations after normalisation to the new scene.
         aligned: the normalised effector paths matched to the tube steps, shape (k, N, d).
         scale: the scene scale L used [data units].
+        frames: the frame each segment was normalised in (:mod:`learner.frames`); None
+            entries are the paper's ``keys``.
     """
 
     tube: Tube
@@ -116,6 +120,7 @@ class PftBuild:
     normalized: list[Demonstration]
     aligned: FloatArray
     scale: float
+    frames: list[SegmentFrame | None] | None = None
 
 
 def _as_variables(variables: Sequence[MotionVariable | Mapping[str, Any]]) -> list[MotionVariable]:
@@ -188,6 +193,7 @@ def build_pft(
     min_demos: int | None = None,
     label: str | None = None,
     frame: str = "world",
+    frames: Sequence[SegmentFrame | None] | None = None,
 ) -> PftBuild:
     """MAKEPFT (Algorithm 3) with its intermediate results; see :func:`make_pft`.
 
@@ -206,6 +212,9 @@ def build_pft(
         min_demos: fewest demonstrations accepted; default d + 2.
         label: the tube's label; default the demonstrations' label.
         frame: the frame name written into the tube.
+        frames: the frame of every segment (:mod:`learner.frames`, e.g. from
+            :func:`learner.frame_choice.choose_frames`); None or None entries: ``keys``, the
+            paper's normalisation. The tube itself is in world coordinates whatever they are.
 
     Returns:
         The tube, the demonstrations used, their normalised and aligned paths, and L.
@@ -263,7 +272,13 @@ def build_pft(
             raise TubeConstructionError(
                 f"start is {np.asarray(start).tolist()}, expected {dim} finite numbers"
             )
-    relevant = extract_relevant_states(env_new, vars_)
+    seg_frames = None if frames is None else list(frames)
+    if seg_frames is not None and len(seg_frames) != k_count - 1:
+        raise TubeConstructionError(
+            f"{len(seg_frames)} segment frames given; the demonstrations have {k_count - 1} "
+            "segments"
+        )
+    relevant = extract_relevant_states(env_new, vars_, seg_frames)
     big_l = scene_scale(demos) if scale is None else float(scale)
     if not (np.isfinite(big_l) and big_l > 0):
         raise TubeConstructionError(f"scale must be a positive length, got {scale!r}")
@@ -277,6 +292,7 @@ def build_pft(
         start=None,  # similarity on the relevant scene only (docs/learner.md)
         degenerate_tol=degenerate_ratio * big_l,
         keys=[[int(x) for x in row] for row in table],
+        frames=seg_frames,
     )
     kinds = {d.orientation_kind(EFFECTOR) for d in chosen}
     o_kind = kinds.pop() if len(kinds) == 1 else None
@@ -288,6 +304,8 @@ def build_pft(
             orientation_targets=ori_t,
             degenerate_tol=degenerate_ratio * big_l,
             keys=[int(x) for x in table[row_of[id(d)]]],
+            frames=seg_frames,
+            scene=relevant,
         )
         for d in chosen
     ]
@@ -359,6 +377,7 @@ def build_pft(
         normalized=normalized,
         aligned=aligned,
         scale=big_l,
+        frames=seg_frames,
     )
 
 
@@ -442,6 +461,7 @@ def make_pft(
     floor_ratio: float = DEFAULT_FLOOR_RATIO,
     scale: float | None = None,
     label: str | None = None,
+    frames: Sequence[SegmentFrame | None] | None = None,
 ) -> Tube:
     """MAKEPFT (Algorithm 3): the probabilistic flow tube of a motion in a new environment.
 
@@ -456,6 +476,7 @@ def make_pft(
         floor_ratio: smallest tube standard deviation as a fraction of the scene scale L.
         scale: the scene scale L [data units]; default from ``demos``.
         label: the tube's label; default the demonstrations' label.
+        frames: the frame of every segment (see :func:`build_pft`); default ``keys``.
 
     Returns:
         The tube (mean shape (N, d) [data units], covariance (N, d, d) SPD, contact, key
@@ -475,6 +496,7 @@ def make_pft(
         floor_ratio=floor_ratio,
         scale=scale,
         label=label,
+        frames=frames,
     ).tube
 
 
@@ -488,6 +510,7 @@ def learn_pft(
     start: ArrayLike | None = None,
     length: int | None = None,
     floor_ratio: float = DEFAULT_FLOOR_RATIO,
+    frames: bool = True,
 ) -> Tube:
     """LEARNPFT (Algorithm 1): identify the motion variables, then make the tube.
 
@@ -500,6 +523,8 @@ def learn_pft(
         start: pin the tube's first step here, shape (d,), or None.
         length: number of tube steps N; default the median demonstration length.
         floor_ratio: smallest tube standard deviation as a fraction of the scene scale.
+        frames: choose the frame of every segment from the demonstrations
+            (:func:`learner.frame_choice.choose_frames`); False: the paper's ``keys`` only.
 
     Returns:
         The tube.
@@ -512,6 +537,9 @@ def learn_pft(
     variables = identify_motion_variables(
         demos, relevance, orientation_threshold=orientation_threshold, scale=big_l
     )
+    seg_frames: list[SegmentFrame] | None = None
+    if frames and len(demos) >= 2:
+        seg_frames = choose_frames(demos, variables, scale=big_l)
     return make_pft(
         demos,
         env_new,
@@ -521,4 +549,5 @@ def learn_pft(
         length=length,
         floor_ratio=floor_ratio,
         scale=big_l,
+        frames=seg_frames,
     )

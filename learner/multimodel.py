@@ -7,20 +7,24 @@ into groups, each of which gets its own tube; the recogniser scores a label by i
 sub-tube (:mod:`learner.recognition`).
 
 **Pattern distance** (:func:`pattern_distances`). For every ordered pair (a, b), ``b`` is
-normalised onto ``a``'s relevant initial environment with ``a``'s first sample as its pinned
-start (exactly what making a tube for ``a``'s scene does to ``b``), both paths are resampled to
-:data:`DISTANCE_POINTS` = 100 samples by index, and the DTW cost is divided by the path
-length and by the scene scale ``L``: the mean distance between matched points as a fraction
-of the scene. The matrix is symmetrised by averaging (a, b) and (b, a).
+normalised onto ``a``'s relevant initial environment -- the key targets its motion variables
+give there, in the motion's segment frames; keys without a variable (a free start) keep
+``b``'s own displacements, so *where* a stroke starts and how it goes on are compared as
+demonstrated -- both paths are resampled to :data:`DISTANCE_POINTS` = 100 samples by index,
+and the DTW cost is divided by the path length and by the scene scale ``L``: the mean
+distance between matched points as a fraction of the scene. The matrix is symmetrised by
+averaging (a, b) and (b, a). (The start is *not* pinned to ``a``'s: patterns that differ in
+where they start, like LASA's ``Multi_Models``, would be pulled together by it.)
 
 **Split criterion** (:func:`split_patterns`). Single-linkage hierarchical clustering of the
-distances gives merge heights ``h_1 <= ... <= h_(D-1)``. Cutting between ``h_k`` and
-``h_(k+1)`` leaves groups in which every demonstration is chained to the others by links of
-at most ``h_k``, while any two demonstrations of different groups are at least ``h_(k+1)``
-apart. The set is split at the cut with the largest ``gap = h_(k+1) / h_k`` if that is at least
-``gap_ratio`` (default :data:`DEFAULT_GAP_RATIO` = 2): the patterns are at least twice as far
-apart as the farthest link inside any of them. A cut is admissible only if it leaves at least
-two groups of two or more demonstrations and at most one demonstration alone.
+distances proposes the cuts; a cut is admissible only if it leaves at least two groups of two
+or more demonstrations and at most one demonstration alone. For each admissible cut the
+*separation* is the mean distance between demonstrations of different groups over the mean
+distance between demonstrations of one group. The set is split at the *coarsest* admissible
+cut (fewest groups) whose separation is at least ``split_ratio`` (default
+:data:`DEFAULT_SPLIT_RATIO` = 6): demonstrations of different patterns are on average at least
+six times as far apart as those of one pattern, and a pattern is not cut further into its
+own variations (a finer cut always looks more separated, as its groups get tighter).
 
 **Small groups** (:func:`make_multi_pft`). A group with fewer than ``d + 2`` demonstrations is
 shrunk towards the label's *pooled* covariance: ``Sigma_pool`` is the average over steps and
@@ -28,8 +32,9 @@ over the groups of two or more demonstrations, weighted by ``n_g - 1``; a group 
 demonstrations uses ``((n_g - 1) Sigma_g + nu Sigma_pool) / (n_g - 1 + nu)`` with
 ``nu = d + 2 - n_g`` pseudo-observations (a single demonstration gets ``Sigma_pool``).
 
-Why ratios of merge heights, which cuts are admissible, and the LASA measurements behind the
-default gap ratio: ``docs/learner.md`` (Several patterns per label).
+Why this separation, which cuts are admissible, and the measurements behind the default
+ratio (every ``Multi_Models`` set and every single-pattern set): ``docs/learner.md`` (Several
+patterns per label).
 """
 
 from __future__ import annotations
@@ -49,6 +54,7 @@ from learner.covariance import regularize_covariances
 from learner.demonstration import Demonstration, Environment, FloatArray
 from learner.dtw import dtw
 from learner.errors import LearnerError, TubeConstructionError
+from learner.frames import SegmentFrame
 from learner.keytimes import key_time_table
 from learner.motion_vars import MotionVariable, scene_scale
 from learner.normalize import normalize_demo
@@ -60,7 +66,7 @@ from learner.similar import (
 from learner.tube import Tube
 
 __all__ = [
-    "DEFAULT_GAP_RATIO",
+    "DEFAULT_SPLIT_RATIO",
     "DISTANCE_POINTS",
     "PatternSplit",
     "make_multi_pft",
@@ -70,8 +76,8 @@ __all__ = [
 ]
 
 
-DEFAULT_GAP_RATIO = 2.0
-"""Smallest ratio of consecutive single-linkage merge heights that splits a set."""
+DEFAULT_SPLIT_RATIO = 6.0
+"""Smallest separation (between-pattern over within-pattern mean distance) that splits a set."""
 
 DISTANCE_POINTS = 100
 """Samples each path is resampled to for the pattern distance."""
@@ -86,15 +92,16 @@ class PatternSplit:
             groups ordered by their first index; a single group when the set is one pattern.
         distances: symmetric pattern distances, shape (D, D), dimensionless (fraction of L).
         heights: single-linkage merge heights of the whole set, shape (D - 1,).
-        ratio: the largest gap ``h_(k+1) / h_k`` over admissible cuts (0 when none).
-        gap_ratio: the threshold used.
+        ratio: the separation of the cut made; when the set stays whole, the largest
+            separation of any admissible cut (0 when none).
+        split_ratio: the threshold used.
     """
 
     groups: list[list[int]]
     distances: FloatArray
     heights: FloatArray
     ratio: float
-    gap_ratio: float
+    split_ratio: float
 
     @property
     def n_groups(self) -> int:
@@ -108,6 +115,7 @@ def pattern_distances(
     *,
     scale: float | None = None,
     points: int = DISTANCE_POINTS,
+    frames: Sequence[SegmentFrame | None] | None = None,
 ) -> FloatArray:
     """Pairwise pattern distances of a demonstration set (module docstring).
 
@@ -116,6 +124,7 @@ def pattern_distances(
         variables: their motion variables.
         scale: the scene scale L [data units]; default :func:`scene_scale` of ``demos``.
         points: samples per path for the comparison (>= 2).
+        frames: the segment frames (:mod:`learner.frames`), default the paper's ``keys``.
 
     Returns:
         Symmetric distances, shape (D, D), zero diagonal, dimensionless.
@@ -134,8 +143,8 @@ def pattern_distances(
     own = [resample(d.effector, points) for d in demos]
     for a in range(n):
         env = demos[a].initial_environment()
-        rel = extract_relevant_states(env, variables)
-        pos, _ = key_targets(k_count, variables, rel, demos[a].effector[0], None)
+        rel = extract_relevant_states(env, variables, frames)
+        pos, _ = key_targets(k_count, variables, rel, None, None)
         for b in range(n):
             if a == b:
                 continue
@@ -144,66 +153,77 @@ def pattern_distances(
                 pos,
                 degenerate_tol=0.02 * big_l,
                 keys=[int(x) for x in table[b]],
+                frames=frames,
+                scene=rel,
             )
             w = dtw(own[a], resample(nb.effector, points))
             out[a, b] = w.cost / len(w) / big_l
     return np.asarray(0.5 * (out + out.T), dtype=np.float64)
 
 
-def _best_cut(dist: FloatArray) -> tuple[float, list[list[int]], FloatArray]:
-    """The admissible single-linkage cut with the largest gap ratio (module docstring).
+def _best_cut(
+    dist: FloatArray, split_ratio: float = DEFAULT_SPLIT_RATIO
+) -> tuple[float, list[list[int]], FloatArray]:
+    """The coarsest admissible single-linkage cut that separates (module docstring).
 
     Returns:
-        The ratio (0 when no cut is admissible), the groups of that cut (one group when none),
-        and the merge heights, shape (D - 1,).
+        The separation of that cut -- or, when no admissible cut reaches ``split_ratio``, the
+        largest separation of any (0 when no cut is admissible) --, the groups of that cut
+        (one group when none separates), and the merge heights, shape (D - 1,).
     """
     n = dist.shape[0]
     z = linkage(squareform(dist, checks=False), method="single")
     heights = np.asarray(z[:, 2], dtype=np.float64)
-    best: tuple[float, list[list[int]]] = (0.0, [list(range(n))])
-    for k in range(1, n - 1):  # k merges below the cut, n - k groups
-        below, above = float(heights[k - 1]), float(heights[k])
-        if above <= below:
-            continue
-        labels = fcluster(z, t=n - k, criterion="maxclust")
+    largest = 0.0
+    off_diagonal = ~np.eye(n, dtype=bool)
+    for groups_wanted in range(2, n):  # the coarsest cut first
+        labels = fcluster(z, t=groups_wanted, criterion="maxclust")
         groups = [np.flatnonzero(labels == c).tolist() for c in np.unique(labels)]
         sizes = [len(g) for g in groups]
+        if len(groups) != groups_wanted:
+            continue  # tied heights: no cut of the tree leaves this many groups
         if sum(1 for m in sizes if m >= 2) < 2 or sum(1 for m in sizes if m == 1) > 1:
             continue
-        ratio = above / below if below > 0 else float("inf")
-        if ratio > best[0]:
-            best = (ratio, [[int(i) for i in g] for g in groups])
-    return best[0], best[1], heights
+        same = labels[:, None] == labels[None, :]
+        within = float(dist[same & off_diagonal].mean())
+        between = float(dist[~same].mean())
+        ratio = between / within if within > 0 else float("inf")
+        if ratio >= split_ratio:
+            return ratio, [[int(i) for i in g] for g in groups], heights
+        largest = max(largest, ratio)
+    return largest, [list(range(n))], heights
 
 
 def split_patterns(
     demos: Sequence[Demonstration],
     variables: Sequence[MotionVariable],
     *,
-    gap_ratio: float = DEFAULT_GAP_RATIO,
+    split_ratio: float = DEFAULT_SPLIT_RATIO,
     scale: float | None = None,
     distances: ArrayLike | None = None,
+    frames: Sequence[SegmentFrame | None] | None = None,
 ) -> PatternSplit:
     """Decide whether a set is one pattern, and split it if not (module docstring).
 
     Args:
         demos: D demonstrations of one label.
         variables: their motion variables.
-        gap_ratio: threshold on the merge-height jump (> 1).
+        split_ratio: threshold on the separation (> 1).
         scale: the scene scale L [data units]; default from ``demos``.
         distances: precomputed :func:`pattern_distances`, shape (D, D), or None.
+        frames: the segment frames, default ``keys``.
 
     Returns:
         The groups and the evidence.
 
     Raises:
-        TubeConstructionError: ``gap_ratio <= 1``, or distances of the wrong shape.
+        TubeConstructionError: ``split_ratio <= 1``, or distances of the wrong shape.
     """
-    if not (np.isfinite(gap_ratio) and gap_ratio > 1.0):
-        raise TubeConstructionError(f"gap_ratio must be a number > 1, got {gap_ratio!r}")
+    if not (np.isfinite(split_ratio) and split_ratio > 1.0):
+        raise TubeConstructionError(f"split_ratio must be a number > 1, got {split_ratio!r}")
     n = len(demos)
     dist = (
-        pattern_distances(demos, variables, scale=scale)
+        pattern_distances(demos, variables, scale=scale, frames=frames)
         if distances is None
         else np.asarray(distances, dtype=np.float64)
     )
@@ -213,12 +233,10 @@ def split_patterns(
         heights = np.zeros(max(n - 1, 0))
         if n >= 2:
             heights = linkage(squareform(dist, checks=False), method="single")[:, 2]
-        return PatternSplit([list(range(n))], dist, heights, 0.0, float(gap_ratio))
-    ratio, groups, heights = _best_cut(dist)
-    if ratio < gap_ratio:
-        groups = [list(range(n))]
+        return PatternSplit([list(range(n))], dist, heights, 0.0, float(split_ratio))
+    ratio, groups, heights = _best_cut(dist, split_ratio)
     groups = sorted((sorted(g) for g in groups), key=lambda g: g[0])
-    return PatternSplit(groups, dist, heights, ratio, float(gap_ratio))
+    return PatternSplit(groups, dist, heights, ratio, float(split_ratio))
 
 
 def nearest_group(
@@ -227,6 +245,7 @@ def nearest_group(
     variables: Sequence[MotionVariable],
     *,
     start: ArrayLike | None = None,
+    frames: Sequence[SegmentFrame | None] | None = None,
 ) -> int:
     """Index of the group holding the demonstration most similar to the new scene.
 
@@ -239,7 +258,11 @@ def nearest_group(
     if not groups:
         raise TubeConstructionError("no groups to choose from")
     best = [
-        float(np.min(initial_condition_distances(list(g), env_new, variables, start=start)))
+        float(
+            np.min(
+                initial_condition_distances(list(g), env_new, variables, start=start, frames=frames)
+            )
+        )
         for g in groups
     ]
     return int(np.argmin(best))
@@ -255,6 +278,7 @@ def make_multi_pft(
     scale: float | None = None,
     floor_ratio: float = DEFAULT_FLOOR_RATIO,
     length: int | None = None,
+    frames: Sequence[SegmentFrame | None] | None = None,
 ) -> list[Tube | LearnerError]:
     """One tube per pattern group, small groups shrunk towards the pooled covariance.
 
@@ -267,6 +291,7 @@ def make_multi_pft(
         scale: the label's scene scale L [data units]; default from all the groups.
         floor_ratio: smallest tube standard deviation as a fraction of L.
         length: number of tube steps N; default each group's median demonstration length.
+        frames: the segment frames, default ``keys``.
 
     Returns:
         Per group, its tube, or the :class:`~learner.errors.LearnerError` that prevented it
@@ -291,6 +316,7 @@ def make_multi_pft(
                     scale=big_l,
                     floor_ratio=floor_ratio,
                     min_demos=1,
+                    frames=frames,
                 )
             )
         except LearnerError as exc:

@@ -23,6 +23,13 @@ Rules where the paper is silent (the reasons are in ``docs/learner.md``, Normali
   constrained key at all the demonstration is returned unchanged. A :class:`RelativeTarget`
   (a ``relmot`` variable) is the target of an earlier key plus a fixed offset; if that earlier
   key is itself free, it is resolved first.
+* **Segment frames** (``frames``, :mod:`learner.frames`): a segment whose frame is not
+  ``keys`` is carried by the frame's rigid map (world; its start, turned towards its end
+  target; or an object: origin at the object, first axis towards the segment's start), and
+  the offsets that remain at its two ends, ``q0 - m(p0)`` and ``q1 - m(p1)``, are blended
+  linearly in sample index along it. A
+  free end key of such a segment is placed where the map takes it (``q1 = m(p1)``), and later
+  free keys keep their displacement from it.
 * **Other points** (objects) are mapped with the same segment transforms as the effector.
 * **Orientation**: yaw angles and quaternions of every point are rotated with their segment.
   With ``orientation_targets``, the effector's orientation is also corrected: at each end of a
@@ -36,14 +43,15 @@ Orientation conventions are those of :mod:`learner.rotations`.
 from __future__ import annotations
 
 import itertools
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from learner.demonstration import EFFECTOR, Demonstration, FloatArray
+from learner.demonstration import EFFECTOR, Demonstration, Environment, FloatArray
 from learner.errors import NormalizationError
+from learner.frames import RigidMap, SegmentFrame, frame_map
 from learner.keytimes import key_times
 from learner.rotations import (
     quat_conjugate,
@@ -59,8 +67,12 @@ __all__ = [
     "KeyTarget",
     "RelativeTarget",
     "SimilarityTransform",
+    "frame_origins",
     "normalize_demo",
+    "normalize_segment",
+    "resolve_frame_targets",
     "resolve_key_targets",
+    "segment_in_frame",
     "segment_transform",
 ]
 
@@ -229,6 +241,122 @@ def resolve_key_targets(
     return np.stack([out[i] for i in range(k_count)])
 
 
+def frame_origins(
+    demo: Demonstration,
+    keys: Sequence[int],
+    frames: Sequence[SegmentFrame | None] | None,
+    scene: Environment | None,
+) -> tuple[list[FloatArray | None], list[FloatArray | None]]:
+    """The object positions that object frames need, in the demonstration and the new scene.
+
+    Args:
+        demo: the demonstration.
+        keys: its key sample indices.
+        frames: one frame per segment (None entries and ``keys`` frames need nothing).
+        scene: the new scene (its object positions), or None when no frame is an object's.
+
+    Returns:
+        Per segment: the object at the segment's first key in ``demo`` and in ``scene``, or
+        None for segments not in an object frame.
+
+    Raises:
+        NormalizationError: an object frame names an object the demonstration or the scene
+            lacks.
+    """
+    n_seg = len(keys) - 1
+    own: list[FloatArray | None] = [None] * n_seg
+    new: list[FloatArray | None] = [None] * n_seg
+    if not frames:
+        return own, new
+    if len(frames) != n_seg:
+        raise NormalizationError(
+            f"{len(frames)} segment frames given for {n_seg} segments", demo=demo.name
+        )
+    for s, f in enumerate(frames):
+        if f is None or f.object is None:
+            continue
+        if f.object not in demo.positions:
+            raise NormalizationError(
+                f"segment {s} is in the frame of {f.object!r}, which the demonstration lacks; "
+                f"it has {demo.objects}",
+                demo=demo.name,
+            )
+        if scene is None or f.object not in scene.positions:
+            have = [] if scene is None else sorted(scene.positions)
+            raise NormalizationError(
+                f"segment {s} is in the frame of {f.object!r}, which the new scene lacks; it "
+                f"has {have or 'no objects'}",
+                demo=demo.name,
+            )
+        own[s] = np.asarray(demo.positions[f.object][keys[s]], dtype=np.float64)
+        new[s] = np.asarray(scene.positions[f.object], dtype=np.float64)
+    return own, new
+
+
+def resolve_frame_targets(
+    own: FloatArray,
+    targets: Sequence[KeyTarget],
+    frames: Sequence[SegmentFrame | None] | None,
+    own_origins: Sequence[FloatArray | None],
+    new_origins: Sequence[FloatArray | None],
+    *,
+    tol: float = 1e-9,
+    demo: str = "",
+) -> tuple[FloatArray, list[RigidMap | None]]:
+    """Resolve the key targets when some segments are carried by a frame (module docstring).
+
+    Segments are taken in order; a segment in a rigid frame fixes its start key where it is
+    resolved and, when its end key is free, places that key where the frame's map takes the
+    demonstration's own end; the rest is :func:`resolve_key_targets`.
+
+    Args:
+        own: the demonstration's effector at its key times, shape (K, d).
+        targets: one entry per key (:func:`resolve_key_targets`).
+        frames: one frame per segment (K - 1), or None (all ``keys``).
+        own_origins: per segment, an object frame's object in the demonstration (else None).
+        new_origins: per segment, the same object in the new scene (else None).
+        tol: directions shorter than this have no bearing [data units].
+        demo: name for messages.
+
+    Returns:
+        The resolved targets, shape (K, d), and per segment its rigid map (None for ``keys``).
+
+    Raises:
+        NormalizationError: see :func:`resolve_key_targets`; wrong number of frames.
+    """
+    k_count = own.shape[0]
+    inputs: list[KeyTarget] = list(targets)
+    resolved = resolve_key_targets(own, inputs, demo=demo)
+    maps: list[RigidMap | None] = [None] * max(k_count - 1, 0)
+    if not frames:
+        return resolved, maps
+    if len(frames) != k_count - 1:
+        raise NormalizationError(
+            f"{len(frames)} segment frames given for {k_count - 1} segments", demo=demo
+        )
+    for s, f in enumerate(frames):
+        if f is None or f.is_keys:
+            continue
+        end_fixed = inputs[s + 1] is not None
+        m = frame_map(
+            f,
+            own[s],
+            resolved[s],
+            own_end=own[s + 1],
+            target_end=resolved[s + 1] if end_fixed else None,
+            own_origin=own_origins[s],
+            new_origin=new_origins[s],
+            tol=tol,
+        )
+        maps[s] = m
+        if inputs[s] is None:
+            inputs[s] = resolved[s].copy()
+        if inputs[s + 1] is None:
+            inputs[s + 1] = m.apply(own[s + 1])
+            resolved = resolve_key_targets(own, inputs, demo=demo)
+    return resolved, maps
+
+
 def _resolve_orientation_targets(
     own: FloatArray, targets: Sequence[KeyTarget], kind: str, demo: str
 ) -> FloatArray | None:
@@ -340,6 +468,131 @@ def _rotate_quat(q: FloatArray, rot: FloatArray) -> FloatArray:
     return quat_multiply(qr, q)
 
 
+def _segment_mapper(
+    own: FloatArray,
+    target: FloatArray,
+    rigid: RigidMap | None,
+    s: int,
+    tau: FloatArray,
+    degenerate_tol: float,
+) -> tuple[Callable[[FloatArray], FloatArray], FloatArray]:
+    """How segment ``s``'s points (at phases ``tau``) are mapped, and its rotation (d, d)."""
+    dim = own.shape[1]
+    if rigid is not None:
+        c0 = target[s] - rigid.apply(own[s])
+        c1 = target[s + 1] - rigid.apply(own[s + 1])
+        shift = (1.0 - tau)[:, None] * c0 + tau[:, None] * c1
+
+        def rigid_map(p: FloatArray) -> FloatArray:
+            return rigid.apply(p) + shift
+
+        return rigid_map, rigid.rotation
+    tr = segment_transform(own[s], own[s + 1], target[s], target[s + 1], degenerate_tol)
+    if tr is None:
+        blend = (1.0 - tau)[:, None] * (target[s] - own[s]) + tau[:, None] * (
+            target[s + 1] - own[s + 1]
+        )
+
+        def translate(p: FloatArray) -> FloatArray:
+            return p + blend
+
+        return translate, np.eye(dim)
+    return tr.apply, tr.rotation
+
+
+def segment_in_frame(
+    effector: FloatArray,
+    keys: Sequence[int],
+    target: FloatArray,
+    segment: int,
+    frame: SegmentFrame | None,
+    *,
+    end_free: bool,
+    own_origin: FloatArray | None = None,
+    new_origin: FloatArray | None = None,
+    degenerate_tol: float,
+) -> FloatArray:
+    """One segment of the effector mapped in a frame, from already resolved key targets.
+
+    The same as :func:`normalize_segment` with ``frame`` at ``segment`` when ``target`` holds
+    the key targets resolved with the frames of the earlier segments (the frame of a segment
+    changes no earlier target, and only its own end's when that end is free), without
+    resolving them again for every candidate frame.
+
+    Args:
+        effector: the demonstration's effector, shape (n, d).
+        keys: its key sample indices.
+        target: the resolved key targets, shape (K, d).
+        segment: the segment s.
+        frame: its frame (None or ``keys``: the key-target similarity).
+        end_free: whether key s + 1 has no target of its own (a free key).
+        own_origin: an object frame's object in the demonstration at the segment's start.
+        new_origin: the same object in the new scene.
+        degenerate_tol: see :func:`normalize_demo` [data units].
+
+    Returns:
+        The mapped samples ``keys[s]`` to ``keys[s + 1]`` inclusive, shape (m, d).
+    """
+    own = effector[list(keys)]
+    a, b = keys[segment], keys[segment + 1]
+    idx = np.arange(a, b + 1)
+    tau = (idx - a) / float(b - a)
+    rigid = None
+    tgt = target
+    if frame is not None and not frame.is_keys:
+        rigid = frame_map(
+            frame, own[segment], target[segment], own_end=own[segment + 1],
+            target_end=None if end_free else target[segment + 1], own_origin=own_origin,
+            new_origin=new_origin, tol=degenerate_tol,
+        )  # fmt: skip
+        if end_free:
+            tgt = target.copy()
+            tgt[segment + 1] = rigid.apply(own[segment + 1])
+    mapper, _ = _segment_mapper(own, tgt, rigid, segment, tau, degenerate_tol)
+    return mapper(effector[idx])
+
+
+def normalize_segment(
+    demo: Demonstration,
+    key_targets: Sequence[KeyTarget],
+    segment: int,
+    *,
+    degenerate_tol: float,
+    keys: Sequence[int],
+    frames: Sequence[SegmentFrame | None] | None = None,
+    scene: Environment | None = None,
+) -> FloatArray:
+    """The effector of one segment as :func:`normalize_demo` maps it (and nothing else).
+
+    Args:
+        demo: the demonstration.
+        key_targets: one target per key time (see :func:`normalize_demo`).
+        segment: the segment index s, from key s to key s + 1.
+        degenerate_tol: see :func:`normalize_demo` [data units].
+        keys: the key sample indices.
+        frames: one frame per segment, or None.
+        scene: the new scene, for object frames.
+
+    Returns:
+        The mapped effector samples ``keys[s]`` to ``keys[s + 1]`` inclusive, shape (m, d).
+
+    Raises:
+        NormalizationError: see :func:`normalize_demo`.
+    """
+    ks = list(keys)
+    eff = demo.effector
+    own = eff[ks]
+    own_o, new_o = frame_origins(demo, ks, frames, scene)
+    target, maps = resolve_frame_targets(
+        own, key_targets, frames, own_o, new_o, tol=degenerate_tol, demo=demo.name
+    )
+    a, b = ks[segment], ks[segment + 1]
+    idx = np.arange(a, b + 1)
+    tau = (idx - a) / float(b - a)
+    mapper, _ = _segment_mapper(own, target, maps[segment], segment, tau, degenerate_tol)
+    return mapper(eff[idx])
+
+
 def normalize_demo(
     demo: Demonstration,
     key_targets: Sequence[KeyTarget],
@@ -347,6 +600,8 @@ def normalize_demo(
     orientation_targets: Sequence[KeyTarget] | None = None,
     degenerate_tol: float | None = None,
     keys: Sequence[int] | None = None,
+    frames: Sequence[SegmentFrame | None] | None = None,
+    scene: Environment | None = None,
 ) -> Demonstration:
     """Map a demonstration segment by segment so its key positions land on their targets.
 
@@ -361,13 +616,17 @@ def normalize_demo(
             [data units] are translated instead of scaled and rotated; default 1e-6 times the
             RMS spread of the demonstration's effector path.
         keys: the key sample indices to cut at, default :func:`~learner.keytimes.key_times`.
+        frames: one :class:`~learner.frames.SegmentFrame` per segment (None or ``keys``: the
+            key-target similarity), default all ``keys``.
+        scene: the new scene, for the objects of ``object`` frames.
 
     Returns:
         A new demonstration (same name, label, times and contact) with every point mapped.
 
     Raises:
         NormalizationError: targets of the wrong number or shape, orientation targets for an
-            effector without orientation, or keys that are not sorted sample indices.
+            effector without orientation, keys that are not sorted sample indices, or a frame
+            whose object the demonstration or the scene lacks.
     """
     ks = list(key_times(demo) if keys is None else keys)
     n = demo.n_samples
@@ -378,12 +637,14 @@ def normalize_demo(
             demo=demo.name,
         )
     eff = demo.effector
-    dim = eff.shape[1]
     if degenerate_tol is None:
         spread = float(np.sqrt(np.mean(np.sum((eff - eff.mean(axis=0)) ** 2, axis=1))))
         degenerate_tol = 1e-6 * max(spread, 1e-300)
     own = eff[ks]
-    target = resolve_key_targets(own, key_targets, demo=demo.name)
+    own_o, new_o = frame_origins(demo, ks, frames, scene)
+    target, maps = resolve_frame_targets(
+        own, key_targets, frames, own_o, new_o, tol=degenerate_tol, demo=demo.name
+    )
 
     eff_kind = demo.orientation_kind(EFFECTOR)
     o_targets = None
@@ -407,19 +668,10 @@ def normalize_demo(
         a, b = ks[s], ks[s + 1]
         lo = a if s == 0 else a + 1  # the shared key sample belongs to the earlier segment
         idx = np.arange(lo, b + 1)
-        tr = segment_transform(own[s], own[s + 1], target[s], target[s + 1], degenerate_tol)
         tau = (idx - a) / float(b - a)
-        if tr is None:
-            shift = (1.0 - tau)[:, None] * (target[s] - own[s]) + tau[:, None] * (
-                target[s + 1] - own[s + 1]
-            )
-            rot = np.eye(dim)
-            for name, p in demo.positions.items():
-                positions[name][idx] = p[idx] + shift
-        else:
-            rot = tr.rotation
-            for name, p in demo.positions.items():
-                positions[name][idx] = tr.apply(p[idx])
+        mapper, rot = _segment_mapper(own, target, maps[s], s, tau, degenerate_tol)
+        for name, p in demo.positions.items():
+            positions[name][idx] = mapper(p[idx])
         for name, o in demo.orientations.items():
             if o.ndim == 1:
                 orientations[name][idx] = _rotate_yaw(o[idx], rot)

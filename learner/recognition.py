@@ -16,6 +16,14 @@ cannot be that motion: its score is ``-inf`` with the reason. So is a label whos
 be made for the test's scene (it needs an object the test lacks) or whose own demonstrations
 disagree (its variables cannot be identified); nothing raises for one bad label.
 
+**Segment frames** (:mod:`learner.frame_choice`): with ``frames=True`` (default) each
+label's segments get the frame its demonstrations agree best in, once, at construction
+(:attr:`LabelModel.frames`); its tubes are made in those frames.
+
+**Settings from the data** (:mod:`learner.model_selection`): unless given, each label's
+covariance floor and number of similar demonstrations are chosen by cross-validation on its
+own demonstrations, once, at construction (:attr:`LabelModel.settings`).
+
 **Several patterns per label** (:mod:`learner.multimodel`): with ``split=True`` (default) each
 label's set is split into patterns once, at construction; a label is scored by its best
 sub-tube, and :attr:`Score.group` says which.
@@ -33,7 +41,7 @@ from __future__ import annotations
 
 from collections import OrderedDict
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -42,7 +50,10 @@ from learner.construction import DEFAULT_FLOOR_RATIO
 from learner.demonstration import Demonstration, Environment
 from learner.dtw import dtw
 from learner.errors import LearnerError, UnknownLabel
+from learner.frame_choice import FRAME_SIGNIFICANCE, choose_frames
+from learner.frames import SegmentFrame, frame_objects
 from learner.keytimes import contact_at_keys, key_time_table, key_times
+from learner.model_selection import TubeSettings, select_tube_settings
 from learner.motion_vars import (
     DEFAULT_ORIENTATION_THRESHOLD,
     DEFAULT_RELEVANCE,
@@ -51,7 +62,7 @@ from learner.motion_vars import (
     relevant_objects,
     scene_scale,
 )
-from learner.multimodel import DEFAULT_GAP_RATIO, make_multi_pft, split_patterns
+from learner.multimodel import DEFAULT_SPLIT_RATIO, make_multi_pft, split_patterns
 from learner.similar import extract_relevant_states
 from learner.tube import Tube
 
@@ -127,6 +138,9 @@ class LabelModel:
         groups: the demonstrations of each pattern.
         scale: the scene scale L of all its demonstrations [data units].
         error: why the label cannot be used, or "".
+        frames: the frame of every segment (:mod:`learner.frames`); empty: all ``keys``.
+        settings: the floor and number of demonstrations chosen by cross-validation
+            (:mod:`learner.model_selection`), or None.
     """
 
     label: str
@@ -137,25 +151,44 @@ class LabelModel:
     groups: list[list[Demonstration]]
     scale: float
     error: str = ""
+    frames: list[SegmentFrame] = field(default_factory=list)
+    settings: TubeSettings | None = None
+
+
+@dataclass(frozen=True)
+class _ModelOptions:
+    """What a label model depends on besides its demonstrations (hashable)."""
+
+    relevance: float
+    orientation_threshold: float
+    split: bool
+    split_ratio: float
+    frame_significance: float | None
+    select: bool
 
 
 def scene_key(
-    label: str, variables: Sequence[MotionVariable], env: Environment, start: ArrayLike | None
+    label: str,
+    variables: Sequence[MotionVariable],
+    env: Environment,
+    start: ArrayLike | None,
+    frames: Sequence[SegmentFrame | None] | None = None,
 ) -> tuple[object, ...]:
     """A hashable key of what a label's tube depends on in a scene.
 
-    A tube depends on the label, the initial states of the objects its motion variables refer
-    to (not on the other objects of the scene) and the pinned start, so tubes for scenes that
-    agree on those are made once.
+    A tube depends on the label, the initial states of the objects its motion variables and
+    its segment frames refer to (not on the other objects of the scene) and the pinned start,
+    so tubes for scenes that agree on those are made once.
 
     Args:
         label: the motion label.
         variables: the label's motion variables.
         env: the scene.
         start: the pinned effector start, shape (d,), or None.
+        frames: the label's segment frames.
     """
     parts: list[object] = [label]
-    for name in relevant_objects(variables):
+    for name in sorted(set(relevant_objects(variables)) | set(frame_objects(frames))):
         p = env.positions.get(name)
         o = env.orientations.get(name)
         parts.append(
@@ -206,12 +239,25 @@ class Recognizer:
         train: label -> its demonstrations.
         relevance: motion-variable threshold as a fraction of the scene scale.
         orientation_threshold: orientation threshold [rad].
-        n_similar: similarly initialised demonstrations per tube (default min(D, 10)).
+        n_similar: similarly initialised demonstrations per tube; None: chosen per label by
+            cross-validation (:mod:`learner.model_selection`), or ``min(D, 10)`` when
+            ``cross_validate`` is False.
         split: split labels into patterns (:mod:`learner.multimodel`).
-        gap_ratio: split threshold.
+        split_ratio: split threshold (:data:`learner.multimodel.DEFAULT_SPLIT_RATIO`).
         pin_start: pin every tube's start to the test's first sample.
-        floor_ratio: smallest tube standard deviation as a fraction of the scene scale.
+        floor_ratio: smallest tube standard deviation as a fraction of the scene scale; None:
+            chosen per label by cross-validation, or 0.02 when ``cross_validate`` is False.
         cache_size: number of tubes kept.
+        frames: choose every label's segment frames (:mod:`learner.frame_choice`); False:
+            the paper's ``keys`` normalisation only.
+        frame_significance: the level of the frame rule's test
+            (:data:`learner.frame_choice.FRAME_SIGNIFICANCE`).
+        cross_validate: choose what ``n_similar`` and ``floor_ratio`` leave open (None) by
+            cross-validation on each label's own demonstrations.
+        model_cache: a dict kept by the caller in which label models are looked up and
+            stored, keyed by the label, the identity of its demonstration objects and the
+            settings (leave-one-out experiments re-use the labels whose training set is the
+            same in every fold); None: no sharing.
 
     Raises:
         LearnerError: ``train`` is empty or a label has no demonstrations.
@@ -225,10 +271,14 @@ class Recognizer:
         orientation_threshold: float = DEFAULT_ORIENTATION_THRESHOLD,
         n_similar: int | None = None,
         split: bool = True,
-        gap_ratio: float = DEFAULT_GAP_RATIO,
+        split_ratio: float = DEFAULT_SPLIT_RATIO,
         pin_start: bool = True,
-        floor_ratio: float = DEFAULT_FLOOR_RATIO,
+        floor_ratio: float | None = None,
         cache_size: int = 256,
+        frames: bool = True,
+        frame_significance: float = FRAME_SIGNIFICANCE,
+        cross_validate: bool = True,
+        model_cache: dict[tuple[object, ...], LabelModel] | None = None,
     ) -> None:
         if not train:
             raise LearnerError("a recogniser needs at least one label with demonstrations")
@@ -238,38 +288,77 @@ class Recognizer:
         self.n_similar = n_similar
         self.pin_start = pin_start
         self.floor_ratio = floor_ratio
+        self.cross_validate = cross_validate
         self.cache_size = int(cache_size)
         self._cache: OrderedDict[tuple[object, ...], list[Tube | LearnerError]] = OrderedDict()
-        self.models: dict[str, LabelModel] = {
-            label: self._model(
-                label, list(demos), relevance, orientation_threshold, split, gap_ratio
-            )
-            for label, demos in train.items()
-        }
+        options = _ModelOptions(
+            relevance, orientation_threshold, split, split_ratio,
+            frame_significance if frames else None,
+            cross_validate and (n_similar is None or floor_ratio is None),
+        )  # fmt: skip
+        self.models: dict[str, LabelModel] = {}
+        for label, demos in train.items():
+            key = (label, tuple(id(d) for d in demos), options)
+            model = None if model_cache is None else model_cache.get(key)
+            if model is None:
+                model = self._model(label, list(demos), options)
+                if model_cache is not None:
+                    model_cache[key] = model
+            self.models[label] = model
 
     @staticmethod
-    def _model(
-        label: str,
-        demos: list[Demonstration],
-        relevance: float,
-        orientation_threshold: float,
-        split: bool,
-        gap_ratio: float,
-    ) -> LabelModel:
+    def _model(label: str, demos: list[Demonstration], o: _ModelOptions) -> LabelModel:
         try:
             scale = scene_scale(demos)
             table = key_time_table(demos)
             contact = contact_at_keys(demos, table)
             variables = identify_motion_variables(
-                demos, relevance, orientation_threshold=orientation_threshold, scale=scale
+                demos, o.relevance, orientation_threshold=o.orientation_threshold, scale=scale
             )
+            frames: list[SegmentFrame] = []
+            if o.frame_significance is not None and len(demos) >= 2:
+                frames = choose_frames(
+                    demos, variables, scale=scale, significance=o.frame_significance
+                )
             groups = [demos]
-            if split and len(demos) >= 3:
-                sp = split_patterns(demos, variables, gap_ratio=gap_ratio, scale=scale)
+            index_groups = [list(range(len(demos)))]
+            if o.split and len(demos) >= 3:
+                sp = split_patterns(
+                    demos, variables, split_ratio=o.split_ratio, scale=scale, frames=frames or None
+                )
                 groups = [[demos[i] for i in g] for g in sp.groups]
+                index_groups = sp.groups
+            settings = None
+            if o.select:
+                settings = select_tube_settings(
+                    demos, variables, groups=index_groups, frames=frames or None, scale=scale
+                )
         except LearnerError as exc:
             return LabelModel(label, demos, [], 0, np.zeros(0, np.int8), [demos], 1.0, str(exc))
-        return LabelModel(label, demos, variables, table.shape[1], contact, groups, scale)
+        return LabelModel(
+            label, demos, variables, table.shape[1], contact, groups, scale, "", frames, settings
+        )
+
+    def settings_of(self, label: str) -> tuple[int | None, float]:
+        """The number of similar demonstrations and the floor ratio the tubes of a label use.
+
+        Explicit constructor arguments win; then the label's cross-validated choice; then the
+        tube maker's defaults (``min(D, 10)`` and :data:`~learner.construction.
+        DEFAULT_FLOOR_RATIO`).
+
+        Raises:
+            UnknownLabel: ``label`` is not one of :attr:`labels`.
+        """
+        if label not in self.models:
+            raise UnknownLabel(label, self.labels, known="labels")
+        chosen = self.models[label].settings
+        n_similar = self.n_similar
+        if n_similar is None and chosen is not None:
+            n_similar = chosen.n_similar
+        floor = self.floor_ratio
+        if floor is None:
+            floor = chosen.floor_ratio if chosen is not None else DEFAULT_FLOOR_RATIO
+        return n_similar, float(floor)
 
     def clear_cache(self) -> None:
         """Forget every cached tube."""
@@ -309,17 +398,19 @@ class Recognizer:
             self._cache.move_to_end(key)
             return hit
         try:
-            relevant = extract_relevant_states(env, model.variables)
+            relevant = extract_relevant_states(env, model.variables, model.frames)
         except LearnerError as exc:
             return [exc for _ in model.groups]
+        n_similar, floor = self.settings_of(label)
         tubes = make_multi_pft(
             model.groups,
             relevant,
             model.variables,
             start=start,
-            n_similar=self.n_similar,
+            n_similar=n_similar,
             scale=model.scale,
-            floor_ratio=self.floor_ratio,
+            floor_ratio=floor,
+            frames=model.frames or None,
         )
         self._cache[key] = tubes
         while len(self._cache) > self.cache_size:
@@ -330,7 +421,7 @@ class Recognizer:
     def _cache_key(
         model: LabelModel, env: Environment, start: ArrayLike | None
     ) -> tuple[object, ...]:
-        return scene_key(model.label, model.variables, env, start)
+        return scene_key(model.label, model.variables, env, start, model.frames)
 
     def _score_label(self, model: LabelModel, demo: Demonstration, n_keys: int) -> Score:
         why = structure_mismatch(model, demo, n_keys)

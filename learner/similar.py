@@ -25,9 +25,17 @@ distance is
 which is dimensionless, zero when the relevant geometry is the same, and unchanged when
 demonstrations and scene are scaled, translated or rotated together (in 3D, rotated about the
 vertical). Segments whose chord is degenerate in both scenes count zero; in one scene only,
-``rho`` uses the degenerate tolerance as length. Orientation: for every object an orientation
-variable refers to, the squared angle between its initial orientation in the demonstration and
-in the new scene [rad^2] is added. Ties keep the input order (stable sort).
+``rho`` uses the degenerate tolerance as length.
+
+A segment carried in a rigid frame (:mod:`learner.frames`) is not rotated or scaled: its term
+is instead the squared size of the offsets the normalisation must blend in at its two ends
+(their change from the demonstration's own scene to the new one), relative to the segment's
+own size -- its distance from the frame's object, or its chord for a world or start frame:
+``(|dc_0|^2 + |dc_1|^2) / l^2``.
+
+Orientation: for every object an orientation variable refers to, the squared angle between its
+initial orientation in the demonstration and in the new scene [rad^2] is added. Ties keep the
+input order (stable sort).
 
 Default ``k`` (:func:`default_n_similar`): ``min(D, 10)``, but never below ``d + 2`` (d the
 position dimension).
@@ -44,9 +52,16 @@ from numpy.typing import ArrayLike
 
 from learner.demonstration import Demonstration, Environment, FloatArray
 from learner.errors import TubeConstructionError
+from learner.frames import RigidMap, SegmentFrame, frame_objects
 from learner.keytimes import key_times
 from learner.motion_vars import MotionVariable
-from learner.normalize import KeyTarget, RelativeTarget, resolve_key_targets
+from learner.normalize import (
+    KeyTarget,
+    RelativeTarget,
+    frame_origins,
+    resolve_frame_targets,
+    resolve_key_targets,
+)
 from learner.rotations import (
     quat_conjugate,
     quat_exp,
@@ -76,13 +91,16 @@ def default_n_similar(n_demos: int, dim: int) -> int:
 
 
 def extract_relevant_states(
-    env_new: Environment, variables: Sequence[MotionVariable]
+    env_new: Environment,
+    variables: Sequence[MotionVariable],
+    frames: Sequence[SegmentFrame | None] | None = None,
 ) -> Environment:
     """EXTRACTRELEVANTSTATES (Algorithm 3, line 1): the objects the variables refer to.
 
     Args:
         env_new: the new environment.
         variables: the motion variables.
+        frames: the segment frames; the objects of ``object`` frames are relevant too.
 
     Returns:
         An environment with only the referenced objects (positions, and orientations when an
@@ -112,6 +130,13 @@ def extract_relevant_states(
                     f"orientation: {sorted(env_new.orientations) or 'none'}"
                 )
             orientations[v.object] = np.asarray(env_new.orientations[v.object], dtype=np.float64)
+    for name in frame_objects(frames):
+        if name not in env_new.positions:
+            raise TubeConstructionError(
+                f"a segment of the motion is in the frame of {name!r}, which the new "
+                f"environment lacks; it has {sorted(env_new.positions) or 'no objects'}"
+            )
+        positions[name] = np.asarray(env_new.positions[name], dtype=np.float64)
     return Environment(positions=positions, orientations=orientations)
 
 
@@ -206,8 +231,8 @@ def _angle_between(a: FloatArray, b: FloatArray) -> float:
     return float(np.linalg.norm(quat_log(quat_multiply(quat_conjugate(b), a))))
 
 
-def _chain_distance(own_t: FloatArray, new_t: FloatArray, tol: float) -> float:
-    """Sum over segments of log(rho)^2 + phi^2 between two key-target chains (K, d)."""
+def _chain_terms(own_t: FloatArray, new_t: FloatArray, tol: float) -> FloatArray:
+    """Per segment log(rho)^2 + phi^2 between two key-target chains (K, d), shape (K - 1,)."""
     c_own = np.diff(own_t, axis=0)
     c_new = np.diff(new_t, axis=0)
     n_own = np.linalg.norm(c_own, axis=1)
@@ -225,7 +250,38 @@ def _chain_distance(own_t: FloatArray, new_t: FloatArray, tol: float) -> float:
             r = segment_rotation(c_own[s], c_new[s])
             phi[s] = np.arccos(np.clip(0.5 * (np.trace(r) - 1.0), -1.0, 1.0))
     sq = np.where(~both & (n_own < tol) & (n_new < tol), 0.0, sq + phi**2)
-    return float(np.sum(sq))
+    return np.asarray(sq, dtype=np.float64)
+
+
+def _chain_distance(own_t: FloatArray, new_t: FloatArray, tol: float) -> float:
+    """Sum over segments of log(rho)^2 + phi^2 between two key-target chains (K, d)."""
+    return float(np.sum(_chain_terms(own_t, new_t, tol)))
+
+
+def _frame_terms(
+    own: FloatArray,
+    frames: Sequence[SegmentFrame | None],
+    origins: Sequence[FloatArray | None],
+    in_own: tuple[FloatArray, Sequence[RigidMap | None]],
+    in_new: tuple[FloatArray, Sequence[RigidMap | None]],
+    tol: float,
+) -> FloatArray:
+    """Per segment, the change of the end offsets a rigid frame must blend in (docstring)."""
+    out = np.zeros(len(frames))
+    for s, f in enumerate(frames):
+        ma, mb = in_own[1][s], in_new[1][s]
+        if f is None or f.is_keys or ma is None or mb is None:
+            continue
+        ends = own[[s, s + 1]]
+        ca = in_own[0][[s, s + 1]] - ma.apply(ends)
+        cb = in_new[0][[s, s + 1]] - mb.apply(ends)
+        o = origins[s]
+        if o is not None:
+            size = float(np.linalg.norm(own[s] - o))
+        else:
+            size = float(np.linalg.norm(own[s + 1] - own[s]))
+        out[s] = float(np.sum((cb - ca) ** 2)) / max(size, tol) ** 2
+    return out
 
 
 def initial_condition_distances(
@@ -236,6 +292,7 @@ def initial_condition_distances(
     start: ArrayLike | None = None,
     degenerate_tol: float = 1e-9,
     keys: Sequence[Sequence[int]] | None = None,
+    frames: Sequence[SegmentFrame | None] | None = None,
 ) -> FloatArray:
     """Distance of every demonstration's relevant initial environment to the new one.
 
@@ -246,6 +303,7 @@ def initial_condition_distances(
         start: the pinned start of the effector in the new scene, shape (d,), or None.
         degenerate_tol: chords shorter than this are degenerate [data units].
         keys: the key sample indices of every demonstration (default computed).
+        frames: the segment frames (:mod:`learner.frames`), default all ``keys``.
 
     Returns:
         Dimensionless distances, shape (D,) (module docstring).
@@ -254,7 +312,7 @@ def initial_condition_distances(
         TubeConstructionError: a referenced object is missing from ``env_new`` or from a
             demonstration, or a variable's key is out of range.
     """
-    rel = extract_relevant_states(env_new, variables)
+    rel = extract_relevant_states(env_new, variables, frames)
     objects = sorted(rel.positions)
     oriented = sorted(rel.orientations)
     s_new = None if start is None else np.asarray(start, dtype=np.float64).reshape(-1)
@@ -267,11 +325,27 @@ def initial_condition_distances(
         t_own, _ = key_targets(
             len(ks), variables, own_env, None if s_new is None else d.effector[0], None
         )
-        sq = _chain_distance(
-            resolve_key_targets(own, t_own, demo=d.name),
-            resolve_key_targets(own, t_new, demo=d.name),
-            degenerate_tol,
-        )
+        if frames:
+            own_o, at_own = frame_origins(d, ks, frames, own_env)
+            _, at_new = frame_origins(d, ks, frames, rel)
+            tr_own = resolve_frame_targets(own, t_own, frames, own_o, at_own, tol=degenerate_tol)
+            tr_new = resolve_frame_targets(own, t_new, frames, own_o, at_new, tol=degenerate_tol)
+            terms = _chain_terms(tr_own[0], tr_new[0], degenerate_tol)
+            rigid = np.array([f is not None and not f.is_keys for f in frames])
+            terms = np.where(rigid, 0.0, terms) + _frame_terms(
+                own, frames, own_o, tr_own, tr_new, degenerate_tol
+            )
+            sq = float(np.sum(terms))
+        else:
+            sq = float(
+                np.sum(
+                    _chain_terms(
+                        resolve_key_targets(own, t_own, demo=d.name),
+                        resolve_key_targets(own, t_new, demo=d.name),
+                        degenerate_tol,
+                    )
+                )
+            )
         for o, o_new in rel.orientations.items():
             if o in own_env.orientations:
                 sq += _angle_between(own_env.orientations[o], o_new) ** 2
@@ -288,6 +362,7 @@ def similar_initial_condition_demos(
     start: ArrayLike | None = None,
     degenerate_tol: float = 1e-9,
     keys: Sequence[Sequence[int]] | None = None,
+    frames: Sequence[SegmentFrame | None] | None = None,
 ) -> list[Demonstration]:
     """SIMILARINITCONDSEQS (Algorithm 3, line 2): the ``k`` most similar demonstrations.
 
@@ -299,6 +374,7 @@ def similar_initial_condition_demos(
         start: the pinned effector start in the new scene, shape (d,), or None.
         degenerate_tol: chords shorter than this are degenerate [data units].
         keys: the key sample indices of every demonstration (default computed).
+        frames: the segment frames, default all ``keys``.
 
     Returns:
         The ``min(k, D)`` closest demonstrations, closest first (ties keep input order).
@@ -313,7 +389,8 @@ def similar_initial_condition_demos(
     if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 1:
         raise TubeConstructionError(f"the number of similar demonstrations must be >= 1, got {k!r}")
     dist = initial_condition_distances(
-        demos, env_new, variables, start=start, degenerate_tol=degenerate_tol, keys=keys
-    )
+        demos, env_new, variables, start=start, degenerate_tol=degenerate_tol, keys=keys,
+        frames=frames,
+    )  # fmt: skip
     order = np.argsort(dist, kind="stable")[: int(k)]
     return [demos[int(i)] for i in order]

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from learner.demonstration import Demonstration
-from learner.demonstrators import sim2d
+from learner.demonstrators import loops, sim2d
 from learner.io.demo_files import write_demonstration
 from learner.io.environment_file import write_environment
 from learner.io.tube_file import read_tube
@@ -19,6 +19,7 @@ def dirs(tmp_path_factory):
         sim2d.write_set(root / "test", m, 1, 52)
     env = sim2d.place_scene("to_bin", np.random.default_rng(7))
     write_environment(root / "env.json", env)
+    loops.write_set(root / "loops", "loop_cw", 12, 53)
     return root
 
 
@@ -31,6 +32,23 @@ def test_vars_prints_the_variables(dirs, capsys):
     assert got == [("relobj", 1, "box"), ("relobj", 2, "bin")]
     assert all(v["spread"] < out["position_threshold"] for v in out["variables"])
     assert out["position_threshold"] == pytest.approx(0.15 * out["scale"])
+
+
+def test_vars_reports_the_frame_of_every_segment(dirs, capsys):
+    assert main(["vars", str(dirs / "train" / "to_bin")]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [f["frame"] for f in out["frames"]] == ["keys", "keys", "keys"]
+    assert [f["keys"] for f in out["frames"]] == [[0, 1], [1, 2], [2, 3]]
+    assert 0.0 < out["frame_critical_ratio"] < 1.0
+    # the loop about the bin is in the bin's frame: far tighter there than in the world's
+    assert main(["vars", str(dirs / "loops" / "loop_cw"), "--all"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [f["frame"] for f in out["frames"]] == ["keys", "object(bin)", "keys"]
+    assert out["frames"][1]["ratio_to_world"] < 0.5
+    carry = out["frame_candidates"][1]["candidates"]
+    assert [c["frame"] for c in carry][:3] == ["keys", "world", "start"]
+    spreads = {c["frame"]: c["spread"] for c in carry}
+    assert spreads["object(bin)"] < out["frame_critical_ratio"] * spreads["keys"]
 
 
 def test_vars_all_and_relevance(dirs, capsys):

@@ -35,7 +35,7 @@ def test_two_mirror_patterns_split():
     vs = identify_motion_variables(demos)
     split = split_patterns(demos, vs)
     assert split.groups == [[0, 1, 2], [3, 4, 5]]
-    assert split.ratio >= split.gap_ratio
+    assert split.ratio >= split.split_ratio
     d = split.distances
     np.testing.assert_allclose(d, d.T)
     assert np.all(np.diag(d) == 0.0)
@@ -53,19 +53,29 @@ def test_one_pattern_stays_whole():
     assert split.n_groups == 1
 
 
-def test_lasa_multi_models_splits_into_its_three_patterns():
-    demos = read_lasa(lasa_file("Multi_Models_1"))
+@pytest.mark.parametrize(
+    ("shape", "groups"),
+    [
+        ("Multi_Models_1", [[0, 1, 2], [3, 4], [5, 6]]),
+        ("Multi_Models_2", [[0, 1, 2, 3], [4, 5, 6]]),
+        ("Multi_Models_3", [[0, 1, 2, 3], [4, 5, 6]]),
+        ("Multi_Models_4", [[0, 1, 2, 3], [4, 5, 6]]),
+    ],
+)
+def test_lasa_multi_models_split_into_their_patterns(shape, groups):
+    demos = read_lasa(lasa_file(shape))
     split = split_patterns(demos, identify_motion_variables(demos))
-    assert split.groups == [[0, 1, 2], [3, 4], [5, 6]]
-    assert split.ratio > split.gap_ratio == 2.0
+    assert split.groups == groups
+    # measured 16.1, 28.4, 28.5 and 19.0 (docs/learner.md): at least twice the threshold
+    assert split.ratio > 2 * split.split_ratio == 12.0
 
 
-@pytest.mark.parametrize("shape", ["CShape", "Leaf_1"])
+@pytest.mark.parametrize("shape", ["CShape", "Leaf_1", "Line", "Zshape"])
 def test_lasa_single_shapes_stay_whole(shape):
     demos = read_lasa(lasa_file(shape))
     split = split_patterns(demos, identify_motion_variables(demos))
     assert split.n_groups == 1
-    assert split.ratio < 2.0
+    assert split.ratio < 4.0  # the largest of any single shape, Line, is 3.72
 
 
 def test_a_single_demonstration_gets_the_pooled_covariance():
@@ -129,8 +139,8 @@ def test_recogniser_scores_a_split_label_by_its_best_sub_tube():
 def test_bad_arguments():
     demos = two_patterns(np.random.default_rng(5))
     vs = identify_motion_variables(demos)
-    with pytest.raises(TubeConstructionError, match="gap_ratio must be a number > 1"):
-        split_patterns(demos, vs, gap_ratio=1.0)
+    with pytest.raises(TubeConstructionError, match="split_ratio must be a number > 1"):
+        split_patterns(demos, vs, split_ratio=1.0)
     with pytest.raises(TubeConstructionError, match=r"distances have shape \(2, 2\)"):
         split_patterns(demos, vs, distances=np.zeros((2, 2)))
     assert pattern_distances(demos[:1], vs).shape == (1, 1)

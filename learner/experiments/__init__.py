@@ -1,6 +1,7 @@
 """The paper's experiments (Section V), the LASA experiment and the GMM baseline they compare to.
 
-- :mod:`learner.experiments.classification`: Table I and encircle (Fig. 6), PFT against GMM;
+- :mod:`learner.experiments.classification`: Table I, encircle (Fig. 6) and loops about the
+  bin, PFT against GMM;
 - :mod:`learner.experiments.lasa`: the LASA leave-one-out experiment;
 - :mod:`learner.experiments.gmm`: the GMM/GMR baseline (EM with BIC);
 - :mod:`learner.experiments.figures`: the figures of both;
@@ -14,6 +15,7 @@ from learner.experiments.classification import (
     format_classification,
     run_classification,
     run_encircle,
+    run_loops,
     run_table1,
     split_train_test,
 )
@@ -29,6 +31,7 @@ __all__ = [
     "run_classification",
     "run_encircle",
     "run_lasa",
+    "run_loops",
     "run_table1",
     "split_train_test",
     "subsample",

@@ -8,6 +8,9 @@
   accuracy.
 - :func:`run_encircle` (Fig. 6): the same for ``encircle_cw`` against ``encircle_ccw``, where
   a density over space alone cannot tell the direction.
+- :func:`run_loops`: loops about the bin, ``loop_cw`` against ``loop_ccw``, from the loop
+  demonstrator :mod:`learner.demonstrators.loops` (radius, entry bearing, one to two turns,
+  release point and speed all vary), the same way; a figure like Fig. 6 per motion.
 
 Every experiment is deterministic per seed; its tests are independent and spread over
 ``workers`` processes by :func:`learner.experiments.runner.run_tasks`. The LASA experiment is
@@ -31,7 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from learner.demonstration import Demonstration, FloatArray
-from learner.demonstrators import sim2d
+from learner.demonstrators import loops, sim2d
 from learner.errors import ExperimentError, LearnerError
 from learner.experiments.gmm import GMMConfig, GMMRecognizer, GroupModel
 from learner.experiments.runner import WORKER_STATE, run_tasks, write_json
@@ -40,6 +43,8 @@ from learner.recognition import Recognizer, Score
 __all__ = [
     "DISPLAY_NAMES",
     "ENCIRCLE_MOTIONS",
+    "EXPERIMENTS",
+    "LOOP_MOTIONS",
     "CaseResult",
     "ClassificationResult",
     "Confusion",
@@ -49,6 +54,7 @@ __all__ = [
     "format_classification",
     "run_classification",
     "run_encircle",
+    "run_loops",
     "run_table1",
     "split_train_test",
 ]
@@ -59,11 +65,36 @@ DISPLAY_NAMES = {
     "to_x": "Move to x",
     "encircle_cw": "Encircle CW",
     "encircle_ccw": "Encircle CCW",
+    "loop_cw": "Loop CW",
+    "loop_ccw": "Loop CCW",
 }
 """Row and column names of the printed tables (the paper's Table I wording)."""
 
 ENCIRCLE_MOTIONS = ("encircle_cw", "encircle_ccw")
 """The two motions of the Fig. 6 comparison."""
+
+LOOP_MOTIONS = loops.MOTIONS
+"""The loops about the bin (:mod:`learner.demonstrators.loops`)."""
+
+EXPERIMENTS = ("table1", "encircle", "loops")
+"""The classification experiments."""
+
+
+def generate_motion(motion: str, n: int, seed: int) -> list[Demonstration]:
+    """``n`` demonstrations of a motion, by seed, from whichever demonstrator knows it.
+
+    The motions are those of :mod:`~learner.demonstrators.sim2d` and of
+    :mod:`~learner.demonstrators.loops`.
+
+    Raises:
+        UnknownMotion: a motion neither demonstrator knows (the message lists all of them).
+    """
+    if motion in loops.MOTIONS:
+        return loops.generate(motion, n, seed)
+    if motion in sim2d.MOTIONS:
+        return sim2d.generate(motion, n, seed)
+    raise sim2d.UnknownMotion(motion, (*sim2d.MOTIONS, *loops.MOTIONS))
+
 
 _SPLIT_SALT = 7919  # second word of the train/test split seed
 
@@ -366,8 +397,10 @@ def run_classification(
     """Generate, split, classify; write the figure and JSON when ``out_dir`` is given.
 
     Args:
-        experiment: "table1" (Fig. 4 figure) or "encircle" (Fig. 6 figure).
-        motions: the motions of :mod:`learner.demonstrators.sim2d` to compare.
+        experiment: "table1" (Fig. 4 figure), "encircle" (Fig. 6 figure) or "loops" (a Fig. 6
+            figure per motion).
+        motions: the motions of :mod:`learner.demonstrators.sim2d` or
+            :mod:`learner.demonstrators.loops` to compare.
         seed: seed of the demonstrations and of the split.
         n_train: training demonstrations per motion.
         n_test: test demonstrations per motion.
@@ -379,16 +412,16 @@ def run_classification(
     Returns:
         The result (with the written files listed).
     """
-    if experiment not in ("table1", "encircle"):
-        raise ExperimentError(f"unknown experiment {experiment!r}; one of table1, encircle")
+    if experiment not in EXPERIMENTS:
+        raise ExperimentError(f"unknown experiment {experiment!r}; one of {', '.join(EXPERIMENTS)}")
     for m in motions:
-        sim2d.check_motion(m)
+        generate_motion(m, 0, seed)  # checks the name
     t0 = time.perf_counter()
     rng = np.random.default_rng([seed, _SPLIT_SALT])
     train: dict[str, list[Demonstration]] = {}
     tests: list[Demonstration] = []
     for m in motions:
-        demos = sim2d.generate(m, n_train + n_test, seed)
+        demos = generate_motion(m, n_train + n_test, seed)
         tr, te = split_train_test(demos, n_train, n_test, rng)
         train[m] = tr
         tests.extend(te)
@@ -440,11 +473,12 @@ def _classification_figures(
     if result.experiment == "table1":
         return [plot_table1_cases([p for p, _ in panels], out / "table1_fig4.png")]
     files = []
+    stem = "encircle_fig6" if result.experiment == "encircle" else result.experiment
     for case, fig in panels:
         label = case.demo.label
         files.append(
             plot_encircle_case(
-                case, fig.gmm_means, fig.gmm_covariances, out / f"encircle_fig6_{label}.png"
+                case, fig.gmm_means, fig.gmm_covariances, out / f"{stem}_{label}.png"
             )
         )
     return files
@@ -478,6 +512,22 @@ def run_encircle(
     """Fig. 6: clockwise against counter-clockwise encircling (see :func:`run_classification`)."""
     return run_classification(
         "encircle", ENCIRCLE_MOTIONS, seed=seed, n_train=n_train, n_test=n_test,
+        out_dir=out_dir, workers=workers, progress=progress,
+    )  # fmt: skip
+
+
+def run_loops(
+    *,
+    seed: int = 0,
+    n_train: int = 30,
+    n_test: int = 20,
+    out_dir: Path | str | None = None,
+    workers: int = 1,
+    progress: bool = False,
+) -> ClassificationResult:
+    """Loops about the bin, clockwise against counter-clockwise (:func:`run_classification`)."""
+    return run_classification(
+        "loops", LOOP_MOTIONS, seed=seed, n_train=n_train, n_test=n_test,
         out_dir=out_dir, workers=workers, progress=progress,
     )  # fmt: skip
 

@@ -516,8 +516,9 @@ class GMMConfig:
             spaced over the tube (all N when N is smaller); every demonstration keeps the same
             weight, and EM's cost stays bounded on long demonstrations (LASA has 1000 samples).
         relevance: motion-variable threshold, as a fraction of the scene scale (the PFT's).
-        n_similar: similarly initialised demonstrations per model (None: the tube maker's
-            default, ``min(D, 10)``).
+        n_similar: similarly initialised demonstrations per model (None: the number the PFT
+            recogniser chose for the label by cross-validation, else the tube maker's
+            default ``min(D, 10)``).
         split: split a label into patterns (:mod:`learner.multimodel`) and score it by its
             best pattern, as the PFT recogniser does.
         pin_start: normalise to the test's first effector sample as well as its scene (as the
@@ -635,7 +636,7 @@ class GMMRecognizer:
         self, m: RecognizerModel, env: Environment, start: ArrayLike | None
     ) -> tuple[object, ...]:
         """A build depends on the label, its relevant objects' initial states and the start."""
-        return scene_key(m.label, m.variables, env, start)
+        return scene_key(m.label, m.variables, env, start, m.frames)
 
     def _builds(
         self, label: str, env: Environment, start: ArrayLike | None
@@ -648,13 +649,16 @@ class GMMRecognizer:
             self._cache.move_to_end(key)
             return hit
         out: list[PftBuild | LearnerError] = []
+        chosen = self.config.n_similar
+        if chosen is None and m.settings is not None:
+            chosen = m.settings.n_similar  # the PFT's cross-validated choice
         for g in m.groups:
-            k = None if self.config.n_similar is None else min(self.config.n_similar, len(g))
+            k = None if chosen is None else min(chosen, len(g))
             try:
                 out.append(
                     build_pft(
                         g, env, m.variables, k, start=start, scale=m.scale, label=label,
-                        min_demos=1,
+                        min_demos=1, frames=m.frames or None,
                     )
                 )  # fmt: skip
             except LearnerError as exc:

@@ -9,6 +9,11 @@ both methods is measured: the DTW cost between the held-out demonstration and th
 (PFT) or the GMM/GMR path (baseline), divided by the held-out demonstration's number of
 samples [data units per sample].
 
+A label's model (motion variables, frames, pattern groups, cross-validated floor and number
+of demonstrations) depends only on its own training demonstrations, which are the same in
+every fold but the one holding one of them out; each worker makes it once per training set
+(:class:`~learner.recognition.Recognizer` ``model_cache``).
+
 The experiment is deterministic; its cases are independent and spread over ``workers``
 processes (:func:`learner.experiments.runner.run_tasks`); results do not depend on the number
 of workers.
@@ -24,20 +29,30 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
-from learner.demonstration import Demonstration
+from learner.demonstration import Demonstration, Environment, FloatArray
 from learner.dtw import dtw
 from learner.errors import ExperimentError, LearnerError
 from learner.experiments.classification import Confusion, FigureData, best_label
 from learner.experiments.gmm import GMMConfig, GMMRecognizer, GroupModel
 from learner.experiments.runner import WORKER_STATE, run_tasks, write_json
 from learner.io.lasa import dataset_dir, lasa_shapes, read_lasa
-from learner.recognition import Recognizer
+from learner.keytimes import key_times
+from learner.model_selection import floor_scores
+from learner.multimodel import make_multi_pft
+from learner.recognition import Recognizer, structure_mismatch
+from learner.similar import extract_relevant_states
+from learner.tube import Tube
 
 __all__ = [
+    "CURVE_FLOORS",
     "MULTI_PATTERN_PREFIX",
+    "FloorCurve",
     "LasaCase",
     "LasaResult",
+    "floor_curve",
+    "format_floor_curve",
     "format_lasa",
     "is_multi_pattern",
     "run_lasa",
@@ -172,13 +187,14 @@ class LasaResult:
 def _init_lasa(sets: Mapping[str, Sequence[Demonstration]], gmm_config: GMMConfig | None) -> None:
     WORKER_STATE["sets"] = {k: list(v) for k, v in sets.items()}
     WORKER_STATE["gmm_config"] = gmm_config
+    WORKER_STATE["models"] = {}  # label models shared by the folds of this worker
 
 
 def _lasa_one(shape: str, index: int, with_figure: bool) -> LasaCase:
     sets: dict[str, list[Demonstration]] = WORKER_STATE["sets"]
     held = sets[shape][index]
     train = {k: (v[:index] + v[index + 1 :] if k == shape else v) for k, v in sets.items()}
-    pft = Recognizer(train)
+    pft = Recognizer(train, model_cache=WORKER_STATE["models"])
     gmm = GMMRecognizer(train, WORKER_STATE["gmm_config"], analysis=pft)
     ps = pft.scores(held)
     gs = gmm.scores(held)
@@ -336,4 +352,177 @@ def format_lasa(result: LasaResult) -> str:
             f"multi-pattern {100 * result.accuracy(m, True):.1f} %, "
             f"all {100 * result.accuracy(m, None):.1f} %"
         )
+    return "\n".join(lines)
+
+
+CURVE_FLOORS: tuple[float, ...] = tuple(float(0.004 * 2.0 ** (k / 4)) for k in range(21))
+"""Fixed floors of :func:`floor_curve`: 0.004 to 0.128 of L, factor 2^(1/4) (32x)."""
+
+
+@dataclass(frozen=True)
+class FloorCurve:
+    """LASA leave-one-out accuracy of the PFT against a fixed covariance floor.
+
+    Attributes:
+        shapes: the shapes.
+        floors: the fixed floors, fractions of each label's scene scale, shape (F,).
+        correct: per floor, per held-out case, whether it was classified right, shape (F, C).
+        chosen_correct: per case, right with every label's cross-validated floor, shape (C,).
+        cases: (shape, index) of every held-out case, in order.
+        seconds: wall time [s].
+    """
+
+    shapes: tuple[str, ...]
+    floors: FloatArray
+    correct: NDArray[np.bool_]
+    chosen_correct: NDArray[np.bool_]
+    cases: list[tuple[str, int]]
+    seconds: float
+
+    def accuracy(self, multi: bool | None = None) -> tuple[FloatArray, float]:
+        """Per fixed floor, and with the chosen floors, the fraction right over a subset.
+
+        Args:
+            multi: single-pattern shapes (False), multi-pattern (True) or all (None).
+
+        Returns:
+            The accuracies per floor, shape (F,), and with the cross-validated floors.
+        """
+        sel = np.array([multi is None or is_multi_pattern(s) == multi for s, _ in self.cases])
+        if not sel.any():
+            return np.zeros(len(self.floors)), 0.0
+        return self.correct[:, sel].mean(axis=1), float(self.chosen_correct[sel].mean())
+
+    def to_obj(self) -> dict[str, Any]:
+        """JSON object: floors, accuracies (single, multi, all), the misclassified cases."""
+        out: dict[str, Any] = {"experiment": "lasa_floor_curve", "shapes": list(self.shapes),
+                               "floors": np.asarray(self.floors).tolist()}  # fmt: skip
+        for tag, multi in (("single_pattern", False), ("multi_pattern", True), ("all", None)):
+            per, chosen = self.accuracy(multi)
+            out[tag] = {"per_floor": per.tolist(), "cross_validated": chosen}
+        out["wrong_with_cross_validated_floor"] = [
+            list(c) for c, ok in zip(self.cases, self.chosen_correct, strict=True) if not ok
+        ]
+        out["seconds"] = self.seconds
+        return out
+
+
+def _curve_one(shape: str, index: int) -> tuple[list[bool], bool]:
+    sets: dict[str, list[Demonstration]] = WORKER_STATE["sets"]
+    floors: tuple[float, ...] = WORKER_STATE["floors"]
+    held = sets[shape][index]
+    train = {k: (v[:index] + v[index + 1 :] if k == shape else v) for k, v in sets.items()}
+    pft = Recognizer(train, model_cache=WORKER_STATE["models"], floor_ratio=None)
+    env, start = held.initial_environment(), held.effector[0]
+    per_label = np.full((len(sets), len(floors)), -np.inf)
+    chosen = np.full(len(sets), -np.inf)
+    labels = list(sets)
+    for i, label in enumerate(labels):
+        model = pft.models[label]
+        if model.error:
+            continue
+        if structure_mismatch(model, held, len(key_times(held))):
+            continue
+        n_similar, floor = pft.settings_of(label)
+        tubes = _min_floor_tubes(pft, label, env, start, min(floors[0], floor), n_similar)
+        grid = [*floors, floor]
+        for t in tubes:
+            if not isinstance(t, Tube):
+                continue
+            sc = floor_scores(t, held.effector, (np.asarray(grid) * model.scale) ** 2)
+            per_label[i] = np.maximum(per_label[i], sc[:-1])
+            chosen[i] = max(chosen[i], float(sc[-1]))
+    right = labels.index(shape)
+    return [bool(np.argmax(per_label[:, f]) == right) for f in range(len(floors))], bool(
+        np.argmax(chosen) == right
+    )
+
+
+def _min_floor_tubes(
+    pft: Recognizer,
+    label: str,
+    env: Environment,
+    start: FloatArray,
+    floor: float,
+    n_similar: int | None,
+) -> list[Tube | LearnerError]:
+    model = pft.models[label]
+    try:
+        relevant = extract_relevant_states(env, model.variables, model.frames)
+    except LearnerError as exc:
+        return [exc]
+    return make_multi_pft(
+        model.groups, relevant, model.variables, start=start, n_similar=n_similar,
+        scale=model.scale, floor_ratio=floor, frames=model.frames or None,
+    )  # fmt: skip
+
+
+def _init_curve(sets: Mapping[str, Sequence[Demonstration]], floors: tuple[float, ...]) -> None:
+    WORKER_STATE["sets"] = {k: list(v) for k, v in sets.items()}
+    WORKER_STATE["floors"] = floors
+    WORKER_STATE["models"] = {}
+
+
+def floor_curve(
+    data_dir: Path | str | None = None,
+    *,
+    shapes: Sequence[str] | None = None,
+    floors: Sequence[float] = CURVE_FLOORS,
+    stride: int = 1,
+    workers: int = 1,
+    progress: bool = False,
+) -> FloorCurve:
+    """LASA leave-one-out recognition (PFT) for every fixed floor, and with the chosen ones.
+
+    Every held-out demonstration is scored under every label's tubes made once at the
+    smallest floor; a higher floor lifts the eigenvalues further, which is the same as making
+    the tube there (:func:`learner.model_selection.floor_scores`), so the whole curve costs
+    one leave-one-out pass. The last column is recognition with each label's floor chosen by
+    cross-validation on its own training demonstrations (:mod:`learner.model_selection`).
+
+    Args:
+        data_dir: a folder of LASA ``.mat`` files (default the bundled dataset).
+        shapes: the shapes (default every file).
+        floors: the fixed floors, fractions of L, increasing.
+        stride: use every ``stride``-th sample (see :func:`run_lasa`).
+        workers: processes.
+        progress: show progress on stderr.
+
+    Returns:
+        The curve.
+
+    Raises:
+        ExperimentError: see :func:`run_lasa`.
+    """
+    folder = dataset_dir() if data_dir is None else Path(data_dir)
+    if not folder.is_dir():
+        raise ExperimentError(f"LASA folder {str(folder)!r} does not exist")
+    files = {s: folder / f"{s}.mat" for s in lasa_shapes(folder)}
+    names = list(files) if shapes is None else list(shapes)
+    missing = [s for s in names if s not in files]
+    if missing or len(names) < 2:
+        raise ExperimentError(f"shapes {missing or names} cannot be used from {str(folder)!r}")
+    grid = tuple(float(f) for f in floors)
+    t0 = time.perf_counter()
+    sets = {s: [subsample(d, stride) for d in read_lasa(files[s])] for s in names}
+    tasks = [(s, i) for s in names for i in range(len(sets[s]))]
+    out = run_tasks(tasks, _curve_one, _init_curve, (sets, grid), workers, progress, "floors")
+    return FloorCurve(
+        shapes=tuple(names),
+        floors=np.asarray(grid),
+        correct=np.array([o[0] for o in out]).T,
+        chosen_correct=np.array([o[1] for o in out]),
+        cases=[(s, i) for s, i in tasks],
+        seconds=time.perf_counter() - t0,
+    )
+
+
+def format_floor_curve(curve: FloorCurve) -> str:
+    """One line per floor: accuracy on single- and multi-pattern shapes; then the chosen."""
+    lines = ["LASA leave-one-out, PFT, fixed floor (fraction of L): single / multi-pattern"]
+    single, s_cv = curve.accuracy(False)
+    multi, m_cv = curve.accuracy(True)
+    for f, a, b in zip(np.asarray(curve.floors), single, multi, strict=True):
+        lines.append(f"  {f:.4f}  {100 * a:6.1f} %  {100 * b:6.1f} %")
+    lines.append(f"  chosen  {100 * s_cv:6.1f} %  {100 * m_cv:6.1f} %  (cross-validated per label)")
     return "\n".join(lines)

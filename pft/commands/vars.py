@@ -5,11 +5,17 @@ Runs Algorithm 2 (:mod:`learner.motion_vars`) and prints one JSON object::
     {"label": ..., "n_demonstrations": D, "key_times": [[...], ...], "contact_at_keys": [...],
      "scale": L, "position_threshold": ..., "orientation_threshold": ...,
      "variables": [{"kind", "quantity", "key", "ref_key", "object", "mean", "covariance",
-                    "spread"}, ...]}
+                    "spread"}, ...],
+     "frames": [{"segment": s, "keys": [s, s + 1], "frame": "keys" | "world" | "start" |
+                 "object(<name>)", "ratio_to_world": V / V_world}, ...],
+     "frame_critical_ratio": ...}
 
 ``key``/``ref_key`` index the key times (0-based columns of ``key_times``, whose entries are
-0-based sample indices). ``--all`` adds every candidate with its verdict (``relevant``,
-``wide``, ``trivial``, ``redundant``) and the reason.
+0-based sample indices). ``frames`` is the frame each segment (from key s to key s + 1) is
+normalised in, chosen by :mod:`learner.frame_choice`: the spread of the time-aligned segment
+in each candidate frame, and the chosen one's ratio to the world frame's. ``--all`` adds every
+candidate variable with its verdict (``relevant``, ``wide``, ``trivial``, ``redundant``) and
+the reason, and every candidate frame of every segment with its spread.
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+from learner.frame_choice import analyze_frames
 from learner.io.demo_files import read_demo_set
 from learner.motion_vars import (
     DEFAULT_ORIENTATION_THRESHOLD,
@@ -48,7 +55,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="orientation threshold [degrees] (default %(default).0f)",
     )
     parser.add_argument(
-        "--all", action="store_true", help="also list every candidate with its verdict"
+        "--all",
+        action="store_true",
+        help="also list every candidate variable with its verdict and every candidate frame",
     )
 
 
@@ -81,8 +90,25 @@ def run(args: argparse.Namespace) -> int:
         "orientation_threshold": analysis.orientation_threshold,
         "variables": [_variable(v) for v in analysis.variables],
     }
+    if len(demos) >= 2:
+        frames = analyze_frames(demos, analysis.variables, scale=analysis.scale)
+        per_segment = frames.to_obj()
+        out["frames"] = [
+            {
+                "segment": seg["segment"],
+                "keys": seg["keys"],
+                "frame": seg["frame"],
+                "ratio_to_world": next(
+                    c["ratio_to_world"] for c in seg["candidates"] if c["frame"] == seg["frame"]
+                ),
+            }
+            for seg in per_segment
+        ]
+        out["frame_critical_ratio"] = frames.critical_ratio
     if args.all:
         out["candidates"] = [_candidate(c) for c in analysis.candidates]
+        if len(demos) >= 2:
+            out["frame_candidates"] = per_segment
     print(_render(out))
     return 0
 
