@@ -70,7 +70,7 @@ def test_small_table1_end_to_end_through_the_cli(tmp_path, capsys):
     png = out / "table1_fig4.png"
     assert str(png) in result["files"]
     with Image.open(png) as im:
-        assert im.size == (1200, 420)
+        assert im.size == (1200, 540)  # three panels, the legend and the caption under them
 
 
 def test_format_classification_layout():
