@@ -1,6 +1,8 @@
 import subprocess
 import sys
 
+import pytest
+
 from pft.cli import main
 
 
@@ -27,3 +29,13 @@ def test_every_command_naming_a_robot_takes_a_name_or_a_file(capsys):
         assert "FILE.toml" in text, command
     main([])
     assert "robots" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("what", ["tube", "environment", "pause", "resume"])
+def test_send_subcommand_help_prints(what, capsys):
+    from pft.cli import main
+
+    with pytest.raises(SystemExit) as info:
+        main(["send", what, "--help"])
+    assert info.value.code == 0
+    assert "--wait" in capsys.readouterr().out

@@ -33,7 +33,7 @@ LIBRARY_RULES = {
 }
 """Library package -> top-level packages it must not import."""
 
-PFT_IMPORTERS = ("pft", "tests", "benchmarks")
+PFT_IMPORTERS = ("pft", "tests", "benchmarks", "examples")
 """The only top-level folders whose code may import ``pft``."""
 
 SKIPPED_FOLDERS = {"__pycache__", "demo_out", "bench_out", "build", "dist", "node_modules"}

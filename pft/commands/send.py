@@ -60,6 +60,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     after = argparse.ArgumentParser(add_help=False)
     _common(after)
     for action in after._actions:  # given after WHAT: must not reset what came before it
+        if action.help and "%(default)s" in action.help:  # the help still names the default
+            action.help = action.help.replace("%(default)s", str(action.default))
         action.default = argparse.SUPPRESS
     parents = [after]
     what = parser.add_subparsers(dest="what", metavar="WHAT", required=True)
