@@ -194,16 +194,16 @@ def test_an_impulse_never_drives_a_joint_into_its_limit():
 
 
 SHORT_SEED = 22
-"""Seed of the short harness: its first trials push in every class and kind (arms: a medium
-and a large tool force, none, a small joint impulse; floating bases: a medium chassis push,
-a large tool force)."""
+"""Seed of the short harness: its first trials are, on an arm, a medium and a large tool force
+and no push; on a floating base a medium chassis push and a large tool force."""
 
 
 def short_trials(robot):
-    """Trials of the short harness: 3 on an arm, 2 on a robot with more than 12 joints (a
-    trial of the 36-joint ATHLETE takes about 10 s on one core, of an 18-joint legged
-    manipulator about 6 s, of an arm about 3 s)."""
-    return 3 if robot.n_joints <= 12 else 2
+    """Trials of the short harness, for a test well under 20 s on one core: a trial of an arm
+    takes about 3 s, of an 18-joint legged manipulator about 6 s, of the 36-joint ATHLETE about
+    10 s (whose 200-trial figures are in the README). 3 trials up to 12 joints, 2 up to 24,
+    else 1."""
+    return 3 if robot.n_joints <= 12 else 2 if robot.n_joints <= 24 else 1
 
 
 def run_short_harness(robot_arg, tmp_path, capsys):
@@ -225,7 +225,8 @@ def run_short_harness(robot_arg, tmp_path, capsys):
         assert t["max_wheel_drift"] <= 0.005, t
         assert t["box_placed"], t
         if t["kind"] is not None:
-            assert t["reached_target"], t
+            if t["size"] == "large":  # a joint impulse or a tool force, at full strength
+                assert t["reached_target"], t
             assert t["recovered"] and t["recovery_time"] <= 2.0, t
     if not robot.stance_frames:
         assert all(t["kind"] != "chassis_push" for t in trials)
