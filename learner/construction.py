@@ -510,7 +510,7 @@ def learn_pft(
     start: ArrayLike | None = None,
     length: int | None = None,
     floor_ratio: float = DEFAULT_FLOOR_RATIO,
-    frames: bool = True,
+    frames: bool = False,
 ) -> Tube:
     """LEARNPFT (Algorithm 1): identify the motion variables, then make the tube.
 
@@ -523,8 +523,10 @@ def learn_pft(
         start: pin the tube's first step here, shape (d,), or None.
         length: number of tube steps N; default the median demonstration length.
         floor_ratio: smallest tube standard deviation as a fraction of the scene scale.
-        frames: choose the frame of every segment from the demonstrations
-            (:func:`learner.frame_choice.choose_frames`); False: the paper's ``keys`` only.
+        frames: also choose the frame of every segment from the demonstrations
+            (:func:`learner.frame_choice.choose_frames`); default False, the paper's ``keys``
+            only. The choice depends on the demonstrations alone: a caller that makes many
+            tubes from one set chooses the frames once and passes them to :func:`make_pft`.
 
     Returns:
         The tube.

@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from learner.demonstration import Demonstration, Environment, FloatArray
 from learner.dtw import dtw
@@ -55,6 +55,7 @@ __all__ = [
     "format_floor_curve",
     "format_lasa",
     "is_multi_pattern",
+    "plot_floor_curve",
     "run_lasa",
     "subsample",
 ]
@@ -526,3 +527,57 @@ def format_floor_curve(curve: FloorCurve) -> str:
         lines.append(f"  {f:.4f}  {100 * a:6.1f} %  {100 * b:6.1f} %")
     lines.append(f"  chosen  {100 * s_cv:6.1f} %  {100 * m_cv:6.1f} %  (cross-validated per label)")
     return "\n".join(lines)
+
+
+def plot_floor_curve(
+    floors: ArrayLike,
+    single: ArrayLike,
+    multi: ArrayLike,
+    chosen: tuple[float, float],
+    path: Path | str,
+    *,
+    old_floor: float = 0.02,
+) -> Path:
+    """Draw LASA leave-one-out accuracy against the fixed floor, and with the chosen floors.
+
+    Args:
+        floors: the fixed floors, fractions of L, shape (F,).
+        single: accuracy on the single-pattern shapes per floor, shape (F,).
+        multi: accuracy on the multi-pattern shapes per floor, shape (F,).
+        chosen: (single, multi) accuracy with every label's cross-validated floor.
+        path: the PNG file to write.
+        old_floor: the former fixed floor, marked on the axis.
+
+    Returns:
+        The written path.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    f = np.asarray(floors, dtype=float)
+    ax.semilogx(f, 100 * np.asarray(single), "o-", label="single-pattern shapes, fixed floor")
+    ax.semilogx(f, 100 * np.asarray(multi), "s--", label="Multi_Models_1-4, fixed floor")
+    ax.axhline(
+        100 * chosen[0],
+        color="tab:green",
+        linewidth=1,
+        label=f"floor chosen per label: {100 * chosen[0]:.1f} % / {100 * chosen[1]:.1f} %",
+    )
+    ax.axvspan(old_floor / np.sqrt(10), old_floor * np.sqrt(10), color="0.9", zorder=0,
+               label="10x around the old floor 0.02")  # fmt: skip
+    ax.axvline(old_floor, color="0.5", linewidth=0.8)
+    ax.set_xlabel("covariance floor (standard deviation / scene scale L)")
+    ax.set_ylabel("held-out demonstrations right [%]")
+    ax.set_title("LASA leave-one-out, PFT, all 30 shapes")
+    low = float(min(np.min(single), np.min(multi)))
+    ax.set_ylim(min(90.0, 100 * low - 2), 100.8)
+    ax.legend(fontsize=7, loc="lower left")
+    fig.tight_layout()
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+    return out
