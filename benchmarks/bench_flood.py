@@ -15,7 +15,9 @@ Two parts:
    the loop alone; that is why the daemon uses it.
 2. **The system**, on this machine's loopback (scouting off): ``pft sim`` (ATHLETE, real time,
    50 Hz, the box-to-platform scene) and ``pft executor`` (the MPC daemon), following the
-   task's tube. For ``seconds`` without the flood, then for ``seconds`` with a put every 0.5 s:
+   task's tube. For ``seconds`` without the flood, then for ``seconds`` with a put every 0.5 s
+   (from a process of its own), then for ``seconds`` with the same puts on a key no process
+   subscribes to (the machine's cost of moving the payloads, without the executor's):
    the largest gap between the commands this process receives, commands per 1-s window, the
    controller's tick time (status ``tick_time_ms``) and the daemon's state-to-command time
    (``extra.daemon_ms``), median / p99 / max, tubes switched to, and the machine's load.
@@ -26,6 +28,11 @@ tick figures as much as anything measured here.
 
     python -m benchmarks bench_flood                        # 20 s per phase
     PFT_FLOOD_SECONDS=10 python -m benchmarks bench_flood   # a quick look
+    PFT_FLOOD_NICE=-10 python -m benchmarks bench_flood     # ahead of the machine's other work
+
+``PFT_FLOOD_NICE`` changes the benchmark's priority (``os.nice``; its processes inherit it,
+the tube preparer stays 19 below it): on a machine shared with other work, a negative value
+measures what the flood costs rather than what the other work does (the JSON says which).
 """
 
 from __future__ import annotations
@@ -33,6 +40,8 @@ from __future__ import annotations
 import itertools
 import json
 import os
+import subprocess
+import sys
 import tempfile
 import threading
 import time
@@ -40,7 +49,6 @@ from pathlib import Path
 from typing import Any, Final
 
 import numpy as np
-import zenoh
 
 from benchmarks.common import print_table, write_json
 from pft import bus, codec
@@ -50,7 +58,31 @@ DEFAULT_SECONDS: Final = 20.0
 ROBOT: Final = "athlete"
 PUT_PERIOD: Final = 0.5
 """A tube is put every this many seconds during the flood [s]."""
+OTHER_KEY: Final = "pft/elsewhere/tube"
+"""The key of the control phase: the same puts where no process subscribes (what moving the
+payloads costs the machine, the executor not taking them)."""
 DT: Final = 0.02
+
+PUTTER: Final = """
+import sys, time
+from pathlib import Path
+import zenoh
+from pft import bus
+port, key, period, seconds, *files = sys.argv[1:]
+payloads = [Path(f).read_bytes() for f in files]
+with bus.open_session(bus.loopback(int(port))) as session:
+    pub = session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
+    time.sleep(1.0)
+    t0, puts = time.monotonic(), 0
+    while time.monotonic() - t0 < float(seconds):
+        pub.put(payloads[puts % len(payloads)])
+        puts += 1
+        time.sleep(max(0.0, t0 + puts * float(period) - time.monotonic()))
+    print(puts, flush=True)
+"""
+"""The flood's putter, a process of its own: a put of 16 MiB holds its process's interpreter
+for tens of milliseconds, which in this process would delay the measurement, not the
+executor."""
 
 
 # ------------------------------------------------------------------------------ the tube
@@ -273,7 +305,7 @@ def _phase(
     }
 
 
-def _system(folder: Path, env: Path, tube_bytes: bytes, big: list[bytes], seconds: float) -> Any:
+def _system(folder: Path, env: Path, tube_bytes: bytes, big: list[Path], seconds: float) -> Any:
     with LoopbackSystem(folder / "logs") as system:
         session = system.session
         watch = _Watch(session)
@@ -301,22 +333,27 @@ def _system(folder: Path, env: Path, tube_bytes: bytes, big: list[bytes], second
             time.sleep(seconds)
             t1 = time.monotonic()
             quiet = _phase(watch, t0, t1, "no flood", 0, (load0, os.getloadavg()[0]))
-            block = zenoh.CongestionControl.BLOCK
-            puts = 0
-            t2 = time.monotonic()
-            while time.monotonic() - t2 < seconds:
-                session.put(f"pft/{ROBOT}/tube", big[puts % 2], congestion_control=block)
-                puts += 1
-                time.sleep(max(0.0, t2 + puts * PUT_PERIOD - time.monotonic()))
-            t3 = time.monotonic()
-            load = (quiet["load_average_1min"][1], os.getloadavg()[0])
-            flood = _phase(watch, t2, t3, "flood", puts, load)
+            phases = [quiet]
+            load = quiet["load_average_1min"][1]
+            for name, key in (("flood", f"pft/{ROBOT}/tube"), ("flood elsewhere", OTHER_KEY)):
+                argv = [sys.executable, "-c", PUTTER, str(system.port), key]
+                argv += [str(PUT_PERIOD), str(seconds), *map(str, big)]
+                putter = subprocess.Popen(argv, stdout=subprocess.PIPE, text=True)
+                time.sleep(1.0)  # its session opens
+                t2 = time.monotonic()
+                out, _ = putter.communicate(timeout=seconds + 120.0)
+                t3 = time.monotonic()
+                puts = int(out.split()[-1])
+                now = os.getloadavg()[0]
+                phases.append(_phase(watch, t2, t3, name, puts, (load, now)))
+                load = now
+                time.sleep(2.0)
         finally:
             watch.close()
             queryable.undeclare()
             system.stop("executor")
             system.stop("sim")
-        return [quiet, flood], system.output("executor")
+        return phases, system.output("executor")
 
 
 def main(out_dir: Path, seconds: float | None = None) -> dict[str, Any]:
@@ -325,12 +362,19 @@ def main(out_dir: Path, seconds: float | None = None) -> dict[str, Any]:
 
     if seconds is None:
         seconds = float(os.environ.get("PFT_FLOOD_SECONDS", DEFAULT_SECONDS))
+    nice = int(os.environ.get("PFT_FLOOD_NICE", "0"))
+    if nice:
+        os.nice(nice)
     with tempfile.TemporaryDirectory(prefix="bench_flood_") as tmp:
         folder = Path(tmp)
         env, tube = _scene(folder)
         big = [largest_tube(tube), largest_tube(tube, 0.001)]
+        files = []
+        for k, payload in enumerate(big):
+            files.append(folder / f"largest{k}.json")
+            files[-1].write_bytes(payload)
         choice = _choice(big[0], min(seconds, 5.0))
-        phases, log = _system(folder, env, tube_to_json(tube), big, seconds)
+        phases, log = _system(folder, env, tube_to_json(tube), files, seconds)
     print_table(
         "the largest tube prepared beside a 50 Hz loop (this process, no bus)",
         ["preparation", "prepare ms", "late p50 ms", "late p99 ms", "late max ms", "ticks"],
@@ -348,7 +392,7 @@ def main(out_dir: Path, seconds: float | None = None) -> dict[str, Any]:
     )
     print_table(
         f"executor with the largest tube ({len(big[0])} bytes, 10,000 steps) put every "
-        f"{PUT_PERIOD:g} s (ATHLETE, 50 Hz, {seconds:g} s per phase)",
+        f"{PUT_PERIOD:g} s (ATHLETE, 50 Hz, {seconds:g} s per phase, nice {os.nice(0)})",
         [
             "phase",
             "puts",
@@ -385,6 +429,7 @@ def main(out_dir: Path, seconds: float | None = None) -> dict[str, Any]:
     )
     result = {
         "robot": ROBOT,
+        "nice": os.nice(0),
         "seconds_per_phase": seconds,
         "tube_bytes": len(big[0]),
         "put_period_s": PUT_PERIOD,

@@ -18,6 +18,8 @@ at a time over a pipe; the daemon's control thread only receives the prepared
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import logging
 import math
 import os
@@ -29,12 +31,16 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import IO, Final
+from pathlib import Path
+from typing import IO, Any, Final
+
+import zenoh
 
 from executor.errors import ExecutorError
 from executor.tube import TubeData, TubeSpec, check_tube
 from learner.errors import LearnerError
 from learner.tube import Tube
+from pft import bus
 from pft.errors import PftError
 
 log = logging.getLogger("pft.tubes")
@@ -46,7 +52,7 @@ _CHILD: Final = "import sys; from pft.tubes import main; raise SystemExit(main(s
 """The preparer process's program (``python -c``; as ``-m pft.tubes`` its classes would be
 ``__main__``'s, which the daemon cannot unpickle)."""
 
-PREPARER_NICE: Final = 10
+PREPARER_NICE: Final = 19
 """How much the preparer process lowers its priority (``os.nice``), so that on a busy machine
 the control loop gets the processor first."""
 
@@ -143,9 +149,65 @@ class PreparerError(PftError):
     """The tube preparer process failed (it died, or answered what it should not)."""
 
 
-def _write(stream: IO[bytes], data: bytes) -> None:
-    stream.write(_FRAME.pack(len(data)))
-    stream.write(data)
+@dataclass(frozen=True)
+class TubeSource:
+    """Where the preparer process takes tube payloads from by itself: the bus.
+
+    Attributes:
+        options: how to join the bus (the daemon's own options; the preparer's session
+            listens on nothing).
+        key: the tube key, ``pft/<robot>/tube``.
+        query_timeout: the preparer asks ``key`` (the learner's queryable) at its start and
+            again every this many seconds until it has prepared a valid tube [s].
+        record: also hand back every payload taken, for a recording.
+    """
+
+    options: bus.BusOptions
+    key: str
+    query_timeout: float = 1.0
+    record: bool = False
+
+    def to_json(self) -> dict[str, Any]:
+        """The JSON the preparer process is started with."""
+        o = self.options
+        return {
+            "options": {
+                "config_file": None if o.config_file is None else str(o.config_file),
+                "mode": o.mode,
+                "connect": list(o.connect),
+                "multicast": o.multicast,
+                "connect_timeout": o.connect_timeout,
+                "scouting_delay": o.scouting_delay,
+            },
+            "key": self.key,
+            "query_timeout": self.query_timeout,
+            "record": self.record,
+        }
+
+
+def open_listenless_session(options: bus.BusOptions) -> zenoh.Session:
+    """A session of ``options`` that listens on nothing.
+
+    The ``listen`` endpoints, also a configuration file's, stay another session's: this one
+    is a second link of the same process (or of its preparer) to the bus.
+
+    Raises:
+        BusConfigError: as :func:`pft.bus.open_session`.
+    """
+    config = bus.make_config(dataclasses.replace(options, listen=()))
+    try:
+        config.insert_json5("listen/endpoints", "[]")
+        return zenoh.open(config)
+    except zenoh.ZError as exc:
+        where = str(options.config_file) if options.config_file else "zenoh session (tubes)"
+        raise bus.BusConfigError(where, f"cannot open the session: {exc}") from exc
+
+
+def _write(stream: IO[bytes], *parts: bytes) -> None:
+    """One framed message made of ``parts`` (written one after the other, not joined)."""
+    stream.write(_FRAME.pack(sum(len(p) for p in parts)))
+    for part in parts:
+        stream.write(part)
     stream.flush()
 
 
@@ -161,38 +223,151 @@ def _read(stream: IO[bytes]) -> bytes | None:
     return data
 
 
-def serve(stdin: IO[bytes], stdout: IO[bytes]) -> int:
-    """The preparer process's loop: (payload, source) in, a pickled :class:`PreparedTube` out.
+class _Newest:
+    """The newest payload waiting (older ones are dropped unread), and when one came."""
 
-    Returns 0 when its input ends (the daemon closed it).
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._item: tuple[Any, str] | None = None
+        self.event = threading.Event()
+        self.closed = False
+
+    def put(self, payload: Any, source: str) -> None:
+        with self._lock:
+            self._item = (payload, source)
+        self.event.set()
+
+    def take(self) -> tuple[Any, str] | None:
+        with self._lock:
+            item, self._item = self._item, None
+        return item
+
+    def close(self) -> None:
+        self.closed = True
+        self.event.set()
+
+
+def _prepare_any(payload: Any, source: str) -> PreparedTube:
+    """:func:`prepare_tube` of ``bytes`` or a Zenoh payload, with the bus's size cap first."""
+    data: bytes = payload if isinstance(payload, bytes) else payload.to_bytes()
+    try:
+        bus.check_payload_size("tube", len(data))
+    except bus.PayloadTooLarge as exc:
+        return PreparedTube(source, None, 0, 0.0, str(exc), 0.0)
+    try:
+        return prepare_tube(data, source)
+    except Exception as exc:  # a bug here must not kill the preparer
+        return PreparedTube(source, None, 0, 0.0, f"tube preparer failed: {exc!r}", 0.0)
+
+
+def serve(stdin: IO[bytes], stdout: IO[bytes]) -> int:
+    """The preparer process: payloads in (its input, and the bus), prepared tubes out.
+
+    Its first input message is the JSON of its settings (``min_interval``, and ``source``: a
+    :meth:`TubeSource.to_json` or null); every later one a payload (a 4-byte source name
+    length, the name, the payload). Each output message is a pickled ``("ready", None)`` once
+    it takes payloads (subscribed, with a source), then ``("tube", PreparedTube)`` or, when
+    recording, ``("record", payload bytes)``. The newest payload
+    waiting is prepared, at most one per ``min_interval``. Returns 0 when its input ends.
     """
-    while True:
-        message = _read(stdin)
-        if message is None:
-            return 0
-        source_len = struct.unpack_from("<I", message)[0]
-        source = message[4 : 4 + source_len].decode("utf-8", "replace")
-        payload = message[4 + source_len :]
-        try:
-            prepared = prepare_tube(payload, source)
-        except Exception as exc:  # a bug here must not kill the preparer
-            prepared = PreparedTube(source, None, 0, 0.0, f"tube preparer failed: {exc!r}", 0.0)
-        _write(stdout, pickle.dumps(prepared, protocol=pickle.HIGHEST_PROTOCOL))
+    first = _read(stdin)
+    if first is None:
+        return 0
+    settings = json.loads(first)
+    min_interval = float(settings.get("min_interval", 0.0))
+    source = settings.get("source")
+    inbox = _Newest()
+    out_lock = threading.Lock()
+
+    def send(kind: str, obj: object) -> None:
+        with out_lock:
+            _write(stdout, pickle.dumps((kind, obj), protocol=pickle.HIGHEST_PROTOCOL))
+
+    def read_input() -> None:
+        while True:
+            message = _read(stdin)
+            if message is None:
+                inbox.close()
+                return
+            length = struct.unpack_from("<I", message)[0]
+            name = message[4 : 4 + length].decode("utf-8", "replace")
+            inbox.put(message[4 + length :], name)
+
+    threading.Thread(target=read_input, name="pft-tube-input", daemon=True).start()
+    session = None
+    key = ""
+    if source is not None:
+        o = source["options"]
+        options = bus.BusOptions(
+            config_file=None if o["config_file"] is None else Path(o["config_file"]),
+            mode=o["mode"],
+            connect=tuple(o["connect"]),
+            multicast=o["multicast"],
+            connect_timeout=o["connect_timeout"],
+            scouting_delay=o["scouting_delay"],
+        )
+        key = str(source["key"])
+        session = open_listenless_session(options)
+        session.declare_subscriber(key, lambda sample: inbox.put(sample.payload, "pft tube"))
+    send("ready", None)
+
+    def on_reply(reply: zenoh.Reply) -> None:
+        if reply.ok is not None:
+            inbox.put(reply.ok.payload, f"query {key}")
+
+    have_tube = False
+    next_ask = -math.inf
+    next_at = -math.inf
+    try:
+        while not inbox.closed:
+            now = time.monotonic()
+            if session is not None and not have_tube and now >= next_ask:
+                timeout = float(source["query_timeout"])
+                session.get(key, handler=on_reply, timeout=timeout)
+                next_ask = now + timeout
+            inbox.event.wait(0.1)
+            if inbox.closed:
+                break
+            delay = next_at - time.monotonic()
+            if delay > 0:
+                time.sleep(min(delay, 0.1))
+                continue
+            inbox.event.clear()
+            item = inbox.take()
+            if item is None:
+                continue
+            payload, name = item
+            data: bytes = payload if isinstance(payload, bytes) else payload.to_bytes()
+            if source is not None and source.get("record"):
+                send("record", data)
+            prepared = _prepare_any(data, name)
+            have_tube = have_tube or prepared.data is not None
+            send("tube", prepared)
+            next_at = time.monotonic() + min_interval
+    finally:
+        if session is not None:
+            session.close()
+    return 0
 
 
 class TubePreparer:
     """Tube payloads prepared in another process (:func:`prepare_tube`), one at a time.
 
-    :meth:`submit` stores the newest payload (an older one not yet sent is dropped unread);
-    a thread of this process sends it to the preparer process, at most one per
-    ``min_interval`` seconds, waits for the answer (blocked in a read, so without Python's
-    interpreter lock) and calls ``on_ready`` with the :class:`PreparedTube`, on that thread. A
-    preparer process that dies is restarted; the payload it held is answered with an error.
+    With a ``source``, the preparer process joins the bus itself and takes the tube payloads
+    from it (subscribing to the key and asking its queryable until it has a tube), so the
+    caller's process never receives their bytes; without one, :meth:`submit` hands it
+    payloads over a pipe. Either way the newest payload waiting is prepared (older ones are
+    dropped unread), at most one per ``min_interval`` seconds, and a thread of this process
+    reads the answers (blocked in a read, so without Python's interpreter lock) and calls
+    ``on_ready`` with each :class:`PreparedTube`, on that thread. A preparer process that dies
+    is restarted, and ``on_ready`` gets a rejection saying so.
 
     Args:
-        on_ready: called with every prepared tube (on the preparer's thread).
+        on_ready: called with every prepared tube (on the preparer's reading thread).
         min_interval: at most one payload per this interval [s] is prepared.
         nice: the preparer process's ``os.nice`` increment.
+        source: the bus to take the payloads from, or None (:meth:`submit`).
+        on_record: with ``source.record``, called with every payload taken (bytes).
     """
 
     def __init__(
@@ -200,103 +375,157 @@ class TubePreparer:
         on_ready: Callable[[PreparedTube], None],
         min_interval: float = 0.0,
         nice: int = PREPARER_NICE,
+        source: TubeSource | None = None,
+        on_record: Callable[[bytes], None] | None = None,
     ) -> None:
         self.on_ready = on_ready
+        self.on_record = on_record
         self.min_interval = float(min_interval)
         self.nice = int(nice)
+        self.source = source
         self._lock = threading.Lock()
-        self._pending: tuple[bytes, str] | None = None
-        self._wake = threading.Event()
+        self._pending = _Newest()
         self._stop = threading.Event()
         self._proc: subprocess.Popen[bytes] | None = None
+        self._submitted = 0
+        self._answered = 0
+        self._ready = threading.Event()
+        self._started_at = 0.0
         self.prepared = 0
-        """Payloads prepared so far."""
-        self.dropped = 0
-        """Payloads replaced by a newer one before they were sent."""
+        """Tubes prepared so far (valid or not)."""
         self.restarts = 0
         """Times the preparer process was restarted."""
         self._start_process()
-        self._thread = threading.Thread(target=self._run, name="pft-tube-preparer", daemon=True)
-        self._thread.start()
+        self._reader = threading.Thread(target=self._read_answers, name="pft-tube-answers")
+        self._reader.daemon = True
+        self._reader.start()
+        self._feeder = threading.Thread(target=self._feed, name="pft-tube-feeder", daemon=True)
+        self._feeder.start()
 
     def _start_process(self) -> None:
-        self._proc = subprocess.Popen(
+        proc = subprocess.Popen(
             [sys.executable, "-c", _CHILD, "--nice", str(self.nice)],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
         )
+        settings = {
+            "min_interval": self.min_interval,
+            "source": None if self.source is None else self.source.to_json(),
+        }
+        assert proc.stdin is not None
+        _write(proc.stdin, json.dumps(settings).encode())
+        self._proc = proc
+        self._started_at = time.monotonic()
 
     @property
     def pid(self) -> int | None:
         """The preparer process's id (None once closed)."""
         return None if self._proc is None else self._proc.pid
 
-    def submit(self, payload: bytes, source: str) -> None:
-        """Prepare ``payload`` next (replacing a payload not yet sent); never blocks."""
-        with self._lock:
-            if self._pending is not None:
-                self.dropped += 1
-            self._pending = (payload, source)
-        self._wake.set()
+    def wait_ready(self, timeout: float) -> bool:
+        """Wait until the preparer process takes payloads (with a source: subscribed).
 
-    def _take(self) -> tuple[bytes, str] | None:
-        with self._lock:
-            pending, self._pending = self._pending, None
-        return pending
+        Returns:
+            True when it does, False after ``timeout`` [s].
+        """
+        return self._ready.wait(timeout)
 
-    def _run(self) -> None:
-        next_at = -math.inf
+    @property
+    def busy(self) -> bool:
+        """A payload submitted has not been answered yet."""
+        with self._lock:
+            return self._submitted > self._answered
+
+    def submit(self, payload: Any, source: str) -> None:
+        """Prepare ``payload`` next (replacing one not yet sent); never blocks.
+
+        Args:
+            payload: ``bytes``, or anything with ``to_bytes()`` (Zenoh's ``ZBytes``: copied
+                on this object's thread, not the caller's).
+            source: names the payload in messages.
+        """
+        self._pending.put(payload, source)
+
+    def _feed(self) -> None:
         while not self._stop.is_set():
-            self._wake.wait(0.1)
-            delay = next_at - time.monotonic()
-            if delay > 0:
-                self._stop.wait(delay)
+            self._pending.event.wait(0.1)
+            self._pending.event.clear()
+            item = self._pending.take()
+            if item is None:
                 continue
-            self._wake.clear()
-            pending = self._take()
-            if pending is None:
-                continue
-            prepared = self._ask(*pending)
-            if prepared is None:  # closing
-                return
-            self.prepared += 1
-            next_at = time.monotonic() + self.min_interval
+            payload, source = item
+            data: bytes = payload if isinstance(payload, bytes) else payload.to_bytes()
+            name = source.encode("utf-8")
+            with self._lock:
+                self._submitted += 1
+            proc = self._proc
             try:
-                self.on_ready(prepared)
-            except Exception:  # the daemon's callback failing must not end the preparer
+                if proc is None or proc.stdin is None:
+                    raise PreparerError("no preparer process")
+                _write(proc.stdin, struct.pack("<I", len(name)) + name, data)
+            except (OSError, PreparerError, ValueError):
+                pass  # the process died: the reader restarts it and reports it
+
+    def _read_answers(self) -> None:
+        while not self._stop.is_set():
+            proc = self._proc
+            answer = None
+            try:
+                if proc is not None and proc.stdout is not None:
+                    answer = _read(proc.stdout)
+            except (OSError, ValueError):
+                answer = None
+            if self._stop.is_set():
+                return
+            if answer is None:
+                self._restart(proc)
+                continue
+            try:
+                kind, obj = pickle.loads(answer)
+            except (pickle.UnpicklingError, AttributeError, EOFError, ValueError, TypeError):
+                log.error("tube preparer: an answer that is not one; restarting it")
+                self._restart(proc)
+                continue
+            try:
+                if kind == "ready":
+                    self._ready.set()
+                elif kind == "record" and self.on_record is not None:
+                    self.on_record(obj)
+                elif kind == "tube" and isinstance(obj, PreparedTube):
+                    with self._lock:
+                        self._answered = min(self._answered + 1, self._submitted)
+                    self.prepared += 1
+                    self.on_ready(obj)
+            except Exception:  # the caller's callback failing must not end the preparer
                 log.exception("tube preparer: the callback failed")
 
-    def _ask(self, payload: bytes, source: str) -> PreparedTube | None:
-        """Send one payload and read its answer; restart a dead preparer process."""
-        name = source.encode("utf-8")
-        message = struct.pack("<I", len(name)) + name + payload
-        proc = self._proc
-        try:
-            if proc is None or proc.stdin is None or proc.stdout is None:
-                raise PreparerError("no preparer process")
-            _write(proc.stdin, message)
-            answer = _read(proc.stdout)
-            if answer is None:
-                raise PreparerError("its output ended")
-            prepared = pickle.loads(answer)
-            if not isinstance(prepared, PreparedTube):
-                raise PreparerError(f"it answered a {type(prepared).__name__}")
-            return prepared
-        except (OSError, EOFError, PreparerError, pickle.UnpicklingError, AttributeError) as exc:
+    def _restart(self, proc: subprocess.Popen[bytes] | None) -> None:
+        """Start a new preparer process and report the failure of the old one."""
+        code = None if proc is None else proc.poll()
+        self._kill()
+        if self._stop.is_set():
+            return
+        if time.monotonic() - self._started_at < 1.0:  # it died at once: do not spin
+            self._stop.wait(1.0)
             if self._stop.is_set():
-                return None
-            code = proc.poll() if proc is not None else None
-            reason = f"the tube preparer process failed ({exc}; exit status {code})"
-            log.error("%s while preparing a tube from %s; restarting it", reason, source)
-            self._kill()
-            self.restarts += 1
-            self._start_process()
-            return PreparedTube(source, None, 0, 0.0, reason, 0.0)
+                return
+        reason = f"the tube preparer process failed (exit status {code}); restarted it"
+        log.error(reason)
+        self.restarts += 1
+        with self._lock:
+            lost = self._submitted > self._answered
+            self._answered = self._submitted
+        self._start_process()
+        if lost or self.source is not None:
+            self.on_ready(PreparedTube("tube preparer", None, 0, 0.0, reason, 0.0))
 
     def _kill(self) -> None:
+        """End the preparer process at once (it holds nothing worth waiting for)."""
         proc = self._proc
         if proc is None:
             return
+        if proc.poll() is None:
+            proc.kill()
         for stream in (proc.stdin, proc.stdout):
             if stream is not None:
                 try:
@@ -304,17 +533,17 @@ class TubePreparer:
                 except OSError:
                     pass
         try:
-            proc.wait(timeout=1.0)
-        except subprocess.TimeoutExpired:
-            proc.kill()
             proc.wait(timeout=5.0)
+        except subprocess.TimeoutExpired:
+            log.error("tube preparer process %d did not end after SIGKILL", proc.pid)
 
     def close(self) -> None:
-        """Stop the thread and the preparer process (its input closed, then killed)."""
+        """Stop the threads and the preparer process (killed: a tube in preparation is lost)."""
         self._stop.set()
-        self._wake.set()
+        self._pending.close()
         self._kill()
-        self._thread.join(timeout=2.0)
+        self._reader.join(timeout=1.0)
+        self._feeder.join(timeout=1.0)
         self._proc = None
 
     def __enter__(self) -> TubePreparer:
@@ -343,7 +572,9 @@ __all__ = [
     "PreparedTube",
     "PreparerError",
     "TubePreparer",
+    "TubeSource",
     "data_spec",
+    "open_listenless_session",
     "prepare_tube",
     "tube_spec",
 ]

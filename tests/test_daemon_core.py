@@ -318,12 +318,10 @@ def test_the_preparer_process_prepares_what_this_process_does(tube: Tube) -> Non
         assert got[-1].data is None and got[-1].error.startswith("garbage: invalid JSON")
         pid = preparer.pid
         os.kill(pid, signal.SIGKILL)
-        time.sleep(0.2)
-        preparer.submit(payload, "after the kill")
-        assert ready.wait(60.0)
-        ready.clear()
-        assert got[-1].error.startswith("the tube preparer process failed")
+        deadline = time.monotonic() + 30.0
+        while preparer.restarts == 0 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert preparer.restarts == 1 and preparer.pid != pid
         preparer.submit(payload, "restarted")
         assert ready.wait(60.0)
-        assert got[-1].tube_id == tube.id() and preparer.restarts == 1
-        assert preparer.pid != pid
+        assert got[-1].tube_id == tube.id()

@@ -12,10 +12,12 @@ nothing blocks inside Zenoh):
   checks: dimension, shapes, at most 10,000 steps, standard deviations within [1e-4, 1e3] m) is
   *rejected*: the reason goes on the status (``last_error`` and ``extra.tube_rejected``) and the
   current tube goes on. At start the daemon also queries the key once, so it gets the tube
-  even when it starts after the learner published it. Tubes are parsed, checked and
-  precomputed in another process (:class:`pft.tubes.TubePreparer`, at most one per
-  ``min_tube_interval``, the newest waiting one taken), and the first tube's controller is
-  built on that process's thread: the control loop only switches to the prepared data.
+  even when it starts after the learner published it. The tube key is subscribed to (and
+  queried) by another process, which parses, checks and precomputes the tubes
+  (:class:`pft.tubes.TubePreparer`, at most one per ``min_tube_interval``, the newest waiting
+  one taken): this process never receives a tube's bytes, only the prepared data; the first
+  tube's controller is built on the thread that reads them, and the control loop only
+  switches to the prepared data.
 - ``pft/<robot>/state``: the robot's measured state (binary ``pft.state/1``). A state whose
   stamp jumps ahead of the last one accepted by more than ``max_stamp_jump`` plus
   ``max_clock_rate`` times the time between their arrivals is rejected, not adopted (a robot's
@@ -123,12 +125,16 @@ from executor.state import Command, RobotState, StateBounds, Status, implausible
 from pft import bus, codec
 from pft.errors import PftError
 from pft.ros2.topics import Ros2Settings
-from pft.tubes import PreparedTube, TubePreparer
+from pft.tubes import PreparedTube, TubePreparer, TubeSource
 
 log = logging.getLogger("pft.executor")
 
 POLL_PERIOD: Final = 0.02
 """Longest the loop sleeps without checking the stop flag and the state's age [s]."""
+
+PREPARER_START: Final = 60.0
+"""How long the daemon waits for its tube preparer process to subscribe before it declares
+itself alive anyway [s]."""
 
 GUARD_FRACTION: Final = 0.25
 """The guard thread checks the loop every this fraction of ``dt``."""
@@ -348,10 +354,18 @@ class Slot:
 
     def take(self) -> tuple[bytes, float] | None:
         """The newest (payload, arrival) not yet taken, or None."""
-        with self._lock:
-            value, self._value = self._value, None
+        value = self.take_raw()
         if value is not None and not isinstance(value[0], bytes):
             value = (value[0].to_bytes(), value[1])
+        return value
+
+    def take_raw(self) -> tuple[Any, float] | None:
+        """The newest (payload, arrival) not yet taken, the payload as it came.
+
+        ``bytes``, or Zenoh's ``ZBytes`` not copied: a tube's megabytes are copied off the loop.
+        """
+        with self._lock:
+            value, self._value = self._value, None
         return value
 
 
@@ -499,15 +513,19 @@ class DaemonCore:
 
     # ------------------------------------------------------------------ inputs
 
-    def admit_tube(self, payload: bytes, source: str) -> PreparedTube | None:
+    def admit_tube(self, payload: Any, source: str) -> PreparedTube | None:
         """The first look at a tube payload, in the loop: recorded, and its size checked.
+
+        Args:
+            payload: ``bytes`` or Zenoh's ``ZBytes`` (its length is read, not its bytes).
+            source: names the payload in messages.
 
         Returns:
             None when the payload may be prepared (:func:`pft.tubes.prepare_tube`), else the
             rejection (over the cap) to hand to :meth:`offer_prepared`.
         """
         if self.recording is not None:
-            self.recording.tube(payload)
+            self.recording.tube(payload if isinstance(payload, bytes) else payload.to_bytes())
         try:
             bus.check_payload_size("tube", len(payload))
         except bus.PayloadTooLarge as exc:
@@ -744,9 +762,7 @@ class DaemonCore:
                 self._note(self.last_command)
                 ms = 1e3 * (time.monotonic() - arrival)
                 reason = f"late tick: {ms:.0f} ms from the state to its answer; braking"
-                last = self.last_command  # (the guard's may answer a newer state)
-                stamp = state.stamp if last is None else max(state.stamp, last.stamp)
-                return self._send(*self.brake(stamp, reason))
+                return self._send(*self.brake(state.stamp, reason))
             command, status = self._finish(state, arrival, *stepped)
             if self.problem is not None and not self.problem.startswith("tube rejected"):
                 self.problem = None  # reported on this tick's status; control is back
@@ -891,12 +907,15 @@ class DaemonCore:
         by more than ``a_max * dt``, and its position targets advanced by the new velocities
         over ``dt``, clipped to the position limits. With ``note`` the controller is told
         (``note_command``); the guard, braking while the controller is in a tick, does not.
+        The command's stamp is never older than the last command's (the guard's answers the
+        newest state waiting, which the loop may not have taken yet).
         """
         dt = self.settings.dt
         self.problem = reason
         command_bytes = None
         gripper = False
         if self.last_command is not None:
+            stamp = max(stamp, self.last_command.stamp)
             v0 = np.asarray(self.last_command.v_target, dtype=float)
             q0 = np.asarray(self.last_command.q_target, dtype=float)
             q1, v1 = safety.braking_command(self._limits, q0, v0, dt)
@@ -1007,13 +1026,10 @@ def run_daemon(
     )
     wake = threading.Event()
     state_slot = Inbox(wake)
-    tube_slot = Slot(wake)
     pause_slot = Slot(wake)
+    source = TubeSource(options, keys.tube, settings.tube_query_timeout, recording is not None)
     with bus.open_session(options) as session:
-        subs = [
-            session.declare_subscriber(keys.tube, tube_slot.on_sample),
-            session.declare_subscriber(pause_key(core.name), pause_slot.on_sample),
-        ]
+        subs = [session.declare_subscriber(pause_key(core.name), pause_slot.on_sample)]
         ros = None
         if settings.ros2 is None:
             subs.append(session.declare_subscriber(keys.state, state_slot.on_sample))
@@ -1031,60 +1047,22 @@ def run_daemon(
         subs.append(
             session.liveliness().declare_subscriber(keys.alive("learner"), on_alive, history=True)
         )
-        token = session.liveliness().declare_token(keys.alive("executor"))
+        tokens: list[zenoh.LivelinessToken] = []
+
+        def announce() -> None:  # alive once the tubes are subscribed to
+            tokens.append(session.liveliness().declare_token(keys.alive("executor")))
+
         try:
-            _query_tube(session, keys, core, settings.tube_query_timeout, tube_slot)
-
-            def ask_for_tube() -> None:
-                # non-blocking: the reply lands in the tube slot like a published tube
-                session.get(
-                    keys.tube, handler=_reply_to(tube_slot), timeout=settings.tube_query_timeout
-                )
-
-            _loop(
-                core,
-                settings,
-                flag,
-                wake,
-                state_slot,
-                tube_slot,
-                out,
-                ask_for_tube,
-                pause_slot,
-            )
+            _loop(core, settings, flag, wake, state_slot, out, source, pause_slot, announce)
         finally:
             if ros is not None:
                 ros.close()
-            token.undeclare()
+            for token in tokens:
+                token.undeclare()
             for sub in subs:
                 sub.undeclare()
     log.info("executor stopped")
     return 0
-
-
-def _query_tube(
-    session: zenoh.Session, keys: bus.Keys, core: DaemonCore, timeout: float, slot: Slot
-) -> None:
-    """Ask the learner for the current tube once (unless one arrived already).
-
-    The reply goes into the tube slot like a published tube: the loop has it prepared.
-    """
-    for reply in session.get(keys.tube, timeout=timeout):
-        sample = reply.ok
-        if sample is not None and slot.received == 0:
-            slot.put(sample.payload.to_bytes())
-            return
-
-
-def _reply_to(slot: Slot) -> Callable[[zenoh.Reply], None]:
-    """A ``get`` reply callback that stores a tube reply in ``slot`` (never blocks)."""
-
-    def on_reply(reply: zenoh.Reply) -> None:
-        sample = reply.ok
-        if sample is not None:
-            slot.on_sample(sample)
-
-    return on_reply
 
 
 def _loop(
@@ -1093,16 +1071,13 @@ def _loop(
     flag: bus.StopFlag,
     wake: threading.Event,
     state_slot: Inbox,
-    tube_slot: Slot,
     out: _Outputs,
-    ask_for_tube: Callable[[], None],
+    source: TubeSource,
     pause_slot: Slot | None = None,
+    announce: Callable[[], None] | None = None,
 ) -> None:
     next_idle = time.monotonic()
     next_brake = time.monotonic()
-    # A tube put before this session's subscription reached the router is lost to it: until a
-    # tube is in hand, ask the learner's queryable again every tube_query_timeout.
-    next_ask = time.monotonic() + settings.tube_query_timeout
     ready: list[tuple[PreparedTube, Controller | None]] = []
     ready_lock = threading.Lock()
     building = threading.Lock()
@@ -1124,10 +1099,22 @@ def _loop(
         while not flag.wait(period):
             core.guard(time.monotonic())
 
+    def on_record(payload: bytes) -> None:
+        if core.recording is not None:
+            core.recording.tube(payload)
+
     core.emit = out.send
     core.peek_stamp = state_slot.newest_stamp
     sys.setswitchinterval(SWITCH_INTERVAL)
-    preparer = TubePreparer(on_ready, settings.min_tube_interval)
+    # the preparer process subscribes to the tubes and asks the learner's queryable itself:
+    # this process never receives a tube's bytes, only the prepared data
+    preparer = TubePreparer(
+        on_ready, settings.min_tube_interval, source=source, on_record=on_record
+    )
+    if not preparer.wait_ready(PREPARER_START):
+        log.error("the tube preparer process did not start within %.0f s", PREPARER_START)
+    if announce is not None:
+        announce()
     guard_thread = threading.Thread(target=guard, name="pft-tick-guard", daemon=True)
     guard_thread.start()
     gc.collect()
@@ -1135,16 +1122,6 @@ def _loop(
     try:
         while not flag.is_set():
             wake.clear()
-            if core.controller is None and time.monotonic() >= next_ask:
-                ask_for_tube()
-                next_ask = time.monotonic() + settings.tube_query_timeout
-            tube = tube_slot.take()
-            if tube is not None:
-                rejected = core.admit_tube(tube[0], "pft tube")
-                if rejected is None:
-                    preparer.submit(tube[0], "pft tube")
-                else:
-                    core.offer_prepared(rejected)
             with ready_lock:
                 results, ready[:] = list(ready), []
             for prepared, controller in results:

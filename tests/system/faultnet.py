@@ -501,7 +501,8 @@ def run_flood(args: argparse.Namespace) -> int:
     late = 0
     with bus.open_session(bus.loopback(args.port)) as session:
         sub = session.declare_subscriber(CONTROL_KEY, control.on_sample)
-        pub = session.declare_publisher(args.key, congestion_control=zenoh.CongestionControl.DROP)
+        congestion = zenoh.CongestionControl.BLOCK if args.block else zenoh.CongestionControl.DROP
+        pub = session.declare_publisher(args.key, congestion_control=congestion)
         token = session.liveliness().declare_token(bus.Keys(ROBOT).alive("operator"))
         try:
             control.wait(flag)
@@ -853,6 +854,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     flood.add_argument("--key", default=KEYS.tube)
     flood.add_argument("--rate", type=float, default=1000.0)
     flood.add_argument("--seconds", type=float, default=3.0)
+    flood.add_argument("--block", action="store_true", help="congestion control BLOCK")
     flood.add_argument("files", nargs="+")
     flood.set_defaults(run=run_flood)
 

@@ -114,6 +114,7 @@ def test_lossy_jittery_stalled_state_stream(scene, robot, system, tmp_path):
 def test_states_from_the_past_are_ignored_and_one_from_the_future_does_not_lock_out(
     scene, robot, system
 ):
+    """Old stamps are ignored; a stamp far ahead and a state no robot is in are rejected."""
     session = system.session
     rec = fn.Recorder(session, states=True)
     fn.serve_tube(session, scene.tube_bytes)
@@ -136,10 +137,17 @@ def test_states_from_the_past_are_ignored_and_one_from_the_future_does_not_lock_
     msg = rec.newest_status()
     assert msg.extra.get("states_out_of_order", 0) >= 1, msg.extra
 
-    # one state 1000 s in the future: the real stream must not be locked out by it
+    # one state 1000 s in the future: rejected, not adopted; the real stream goes on
     future = RobotState(real.stamp + 1000.0, real.q, real.v)
     t_future = time.monotonic()
     session.put(fn.KEYS.state, codec.encode_state(future))
+    _, msg = rec.wait_status(
+        lambda m: (m.extra.get("state_rejected") or "").startswith("stamp "),
+        timeout=5.0,
+        since=t_future,
+        what="the future state rejected",
+    )
+    assert "s ahead of the last state's" in msg.extra["state_rejected"]
     time.sleep(1.0)
     newest_real = rec.state_list()[-1]
     back = rec.wait_status(
@@ -151,6 +159,35 @@ def test_states_from_the_past_are_ignored_and_one_from_the_future_does_not_lock_
     assert back[1].status.stamp < future.stamp
     commands = rec.command_list(t_future + 0.5)
     assert commands and all(c.stamp < future.stamp for c in commands)
+    assert all(c.stamp != future.stamp for c in rec.command_list(t_future))
+
+    # states no robot can be in (a joint 3 rad past its limit, velocities of 1e300, a base
+    # 1e6 m away): rejected with the reason, never answered
+    newest = rec.state_list()[-1]
+    q_far = np.array(newest.q)
+    q_far[7 + 4] = robot.limits.q_max[4] + 3.0
+    v_fast = np.array(newest.v)
+    v_fast[6 + 2] = 1e300
+    q_away = np.array(newest.q)
+    q_away[0] = 1e6
+    t_bad = time.monotonic()
+    bad = [
+        (RobotState(newest.stamp + 0.001, q_far, newest.v), "q[11] = "),
+        (RobotState(newest.stamp + 0.002, newest.q, v_fast), "v[8] = 1e+300"),
+        (RobotState(newest.stamp + 0.003, q_away, newest.v), "base position 1e+06 m"),
+    ]
+    for state, reason in bad:
+        session.put(fn.KEYS.state, codec.encode_state(state))
+        _, msg = rec.wait_status(
+            lambda m, r=reason: r in (m.extra.get("state_rejected") or ""),
+            timeout=5.0,
+            since=t_bad,
+            what=f"the state with {reason} rejected",
+        )
+        assert msg.extra["state_rejected"].startswith("not a physical state: ")
+    time.sleep(0.5)
+    answered = {c.stamp for c in rec.command_list(t_bad)}
+    assert not answered & {s.stamp for s, _ in bad}
     check = fn.check_commands(rec.command_list(t_old), robot.limits)
     assert check.within_limits(), check.worst
     assert system.running("executor")

@@ -12,6 +12,15 @@ forwarded to the daemon and meets the daemon's own transport.
    daemon's liveliness token is never withdrawn) and the control loop runs on.
 3. A valid tube after that is switched to, and the commands never stopped: at least 45 in
    every second, none more than 150 ms apart, every one within the joint limits.
+
+The daemon takes its tubes on a session of its own (a link of its own), so its liveliness
+token, on the control session, says the control link stayed up; the valid tube arriving says
+the tube link did.
+
+A second test is the bar of issue 14: the largest *valid* tube (10,000 steps with an
+orientation per step, padded to just under the cap), put every 0.5 s by another process
+while the executor runs: switched to, and no gap between commands of more than two periods
+(or, on a loaded machine, than the largest gap measured without the tubes plus half a period).
 """
 
 import json
@@ -157,24 +166,33 @@ def test_the_largest_valid_tube_does_not_starve_the_control_loop(scenes, tmp_pat
     big = [largest_tube(first.tube), largest_tube(first.tube, 0.001)]
     ids = [t.id() for t, _ in big]
     assert len(big[0][1]) <= bus.PAYLOAD_CAPS["tube"] and ids[0] != ids[1]
-    block = zenoh.CongestionControl.BLOCK
+    files = []
+    for k, (_, payload) in enumerate(big):
+        files.append(tmp_path / f"big{k}.json")
+        files[-1].write_bytes(payload)
+    report = tmp_path / "flood.json"
     with LoopbackSystem(tmp_path / "logs") as system:
         session = system.session
         rec = fn.Recorder(session)
         fn.serve_tube(session, first.tube_bytes)
+        # the tubes come from a process of their own: a put of 16 MiB holds this process's
+        # interpreter for tens of ms, which would delay the recorder, not the executor
+        flood = fn.helper(
+            "flood", "--port", str(system.port), "--rate", "2", "--seconds", "8", "--block",
+            "--report", str(report), *map(str, files),
+        )  # fmt: skip
         system.start("sim", fn.sim_argv(system.port, first))
+        system.start("flood", flood)
         system.start("executor", fn.executor_argv(system.port))
-        system.wait_alive(["robot", "executor"], timeout=60.0)
+        system.wait_alive(["robot", "executor", "operator"], timeout=60.0)
         rec.wait_status(fn.tracking, timeout=60.0, what="tracking")
         time.sleep(1.0)
         t_quiet = time.monotonic()
         time.sleep(4.0)
         t0 = time.monotonic()
-        puts = 0
-        while time.monotonic() - t0 < 8.0:
-            session.put(fn.KEYS.tube, big[puts % 2][1], congestion_control=block)
-            puts += 1
-            time.sleep(max(0.0, t0 + 0.5 * puts - time.monotonic()))
+        session.put(fn.CONTROL_KEY, b"start")
+        assert system.wait_exit("flood", timeout=30.0) == 0
+        puts = json.loads(report.read_text())["puts"]
         _, switched = rec.wait_status(
             lambda m: m.status.tube_id in ids, timeout=30.0, since=t0, what="a switch"
         )
