@@ -134,9 +134,10 @@ class TubeData:
     def precompute(self) -> TubeData:
         """Compute now every value derived from the tube alone; returns ``self``.
 
-        :attr:`sigma_min`, :attr:`speed` and :attr:`precision`: later reads are lookups.
+        :attr:`sigma_min`, :attr:`speed`, :attr:`precision` and :attr:`onsets`: later reads are
+        lookups.
         """
-        _ = self.sigma_min, self.speed, self.precision
+        _ = self.sigma_min, self.speed, self.precision, self.onsets
         return self
 
     def __setstate__(self, state: dict[str, object]) -> None:
@@ -186,11 +187,26 @@ class TubeData:
         return bool(self.contact[max(k, 0)])
 
     def contact_onset(self, step: float) -> int:
-        """The first step of the contact segment holding ``step`` (``step`` if not in one)."""
+        """The first step of the contact segment holding ``step`` (``step`` if not in one).
+
+        Precisely: walking back from ``floor(step)`` while the step before is in contact (a
+        lookup in :attr:`onsets`).
+        """
         k = min(max(math.floor(step + 1e-9), 0), self.n_steps - 1)
-        while k > 0 and self.contact[k - 1]:
-            k -= 1
-        return k
+        return int(self.onsets[k])
+
+    @functools.cached_property
+    def onsets(self) -> NDArray[np.int64]:
+        """Per step k, :meth:`contact_onset` of k, shape (n_steps,), read-only."""
+        c = self.contact.astype(bool)
+        idx = np.arange(self.n_steps, dtype=np.int64)
+        starts = c & ~np.concatenate([[False], c[:-1]])
+        run_start = np.maximum.accumulate(np.where(starts, idx, -1))  # of the run holding i
+        prev_in = np.concatenate([[False], c[:-1]])  # the step before k is in contact
+        before = np.concatenate([[0], run_start[:-1]])  # the run holding k - 1
+        out: NDArray[np.int64] = np.where(prev_in, before, idx)
+        out.setflags(write=False)
+        return out
 
     def nearest_step(self, point: FloatArray) -> int:
         """The step whose ellipsoid is nearest (Mahalanobis) to a point.
