@@ -271,13 +271,20 @@ class SimulatedRobot:
             )
         self.configuration = configuration
         self.q0 = np.array(configs[configuration], dtype=float)
+        plant_config, ground = PlantConfig(), 0.0
+        if settings.box is not None:  # a box-to-platform scene: the robot's, scaled to its reach
+            from pft.sim import box_task
+
+            scene = box_task.scene_for(self.robot.source or settings.robot)
+            plant_config, ground = box_task.plant_config(scene), scene.support_height
         self.plant = Plant(
             self.robot,
             self.q0,
-            PlantConfig(),
+            plant_config,
             box=None if settings.box is None else np.array(settings.box),
             platform=None if settings.platform is None else np.array(settings.platform),
             box_height=settings.box_height,
+            ground=ground,
         )
         self.n_joints = int(self.robot.n_joints)
         self._command: Command | None = None
