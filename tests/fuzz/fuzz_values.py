@@ -74,12 +74,14 @@ def float_arrays(draw: st.DrawFn, shape: tuple[int, ...]) -> np.ndarray:
 def spd_stacks(draw: st.DrawFn, n: int, k: int) -> np.ndarray:
     """n symmetric positive definite k x k matrices ``s (A A^T + e I)``, exactly symmetric.
 
-    Entries of A in [-10, 10], e in [1e-3, 10], scales s from 1e-6 to 1e6.
+    Entries of A in [-10, 10], e in [1e-3, 10], scales s from 1e-4 to 1e3: every standard
+    deviation stays inside the tube format's bounds [1e-4, 1e3] m (``executor.tube.MIN_STD``,
+    ``MAX_STD``), so a stack is valid unless a mutation makes it otherwise.
     """
     rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
     a = rng.uniform(-10.0, 10.0, (n, k, k))
     eps = rng.uniform(1e-3, 10.0, n)
-    scale = 10.0 ** rng.integers(-6, 7, n)
+    scale = 10.0 ** rng.integers(-4, 4, n)
     m = (a @ np.swapaxes(a, 1, 2) + eps[:, None, None] * np.eye(k)) * scale[:, None, None]
     return 0.5 * (m + np.swapaxes(m, 1, 2))
 
