@@ -257,7 +257,8 @@ class Recognizer:
         model_cache: a dict kept by the caller in which label models are looked up and
             stored, keyed by the label, the identity of its demonstration objects and the
             settings (leave-one-out experiments re-use the labels whose training set is the
-            same in every fold); None: no sharing.
+            same in every fold); the caller keeps those demonstration objects alive as long
+            as the dict, so that no identity is reused; None: no sharing.
 
     Raises:
         LearnerError: ``train`` is empty or a label has no demonstrations.
