@@ -66,12 +66,11 @@ DT: Final = 0.02
 PUTTER: Final = """
 import sys, time
 from pathlib import Path
-import zenoh
 from pft import bus
 port, key, period, seconds, *files = sys.argv[1:]
 payloads = [Path(f).read_bytes() for f in files]
 with bus.open_session(bus.loopback(int(port))) as session:
-    pub = session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
+    pub = session.declare_publisher(key)  # congestion control DROP, as the learner puts
     time.sleep(1.0)
     t0, puts = time.monotonic(), 0
     while time.monotonic() - t0 < float(seconds):
@@ -82,7 +81,7 @@ with bus.open_session(bus.loopback(int(port))) as session:
 """
 """The flood's putter, a process of its own: a put of 16 MiB holds its process's interpreter
 for tens of milliseconds, which in this process would delay the measurement, not the
-executor."""
+executor. Congestion control DROP (Zenoh's default), as the learner puts its tubes."""
 
 
 # ------------------------------------------------------------------------------ the tube

@@ -41,7 +41,7 @@ executor's ``dt``. Every command carries the next sequence number of this run an
 epoch (``pft.command/2``), so the robot can refuse a replayed or reordered one.
 
 **A slow tick.** A guard thread watches the loop: when a tick (or a tube switch) has run for
-a quarter of a period and no command has gone out for ``overrun_after`` (default 1.5 ``dt``), it
+half a period and no command has gone out for ``overrun_after`` (default 1.5 ``dt``), it
 sends the braking command of a stale state and a ``decelerating`` status ("late tick"), and
 again every ``dt`` while the tick goes on; the late tick's own command is then dropped for
 another braking command. So commands and statuses keep their rate whatever a solve costs.
@@ -788,7 +788,10 @@ class DaemonCore:
             # the first brake after overrun_after without a command, then one a period (the
             # guard wakes every GUARD_FRACTION dt, so it aims that much early)
             again = (1.0 - GUARD_FRACTION) * dt
-            busy = now - since >= GUARD_FRACTION * dt  # (a tick just begun may be quick)
+            # a tick running half a period is late by the executor's own deadline (10 ms at
+            # 50 Hz) and brakes anyway: pre-empting it loses nothing; a shorter one (after a
+            # late state) may be quick
+            busy = now - since >= 0.5 * dt
             if not busy or quiet < (again if self.overrun else self.settings.overrun):
                 return False
             self.overrun = True

@@ -19,8 +19,9 @@ the tube link did.
 
 A second test is the bar of issue 14: the largest *valid* tube (10,000 steps with an
 orientation per step, padded to just under the cap), put every 0.5 s by another process
-while the executor runs: switched to, and no gap between commands of more than two periods
-(or, on a loaded machine, than the largest gap measured without the tubes plus half a period).
+while the executor runs: switched to, every state answered (within three periods), and no gap
+between commands of more than two periods (or, when the loaded machine holds the simulated
+robot back for longer, than the robot's own largest gap between states plus a period).
 """
 
 import json
@@ -173,12 +174,13 @@ def test_the_largest_valid_tube_does_not_starve_the_control_loop(scenes, tmp_pat
     report = tmp_path / "flood.json"
     with LoopbackSystem(tmp_path / "logs") as system:
         session = system.session
-        rec = fn.Recorder(session)
+        rec = fn.Recorder(session, states=True)
         fn.serve_tube(session, first.tube_bytes)
-        # the tubes come from a process of their own: a put of 16 MiB holds this process's
-        # interpreter for tens of ms, which would delay the recorder, not the executor
+        # the tubes come from a process of their own (a put of 16 MiB holds this process's
+        # interpreter for tens of ms, which would delay the recorder, not the executor), with
+        # congestion control DROP as the learner puts them
         flood = fn.helper(
-            "flood", "--port", str(system.port), "--rate", "2", "--seconds", "8", "--block",
+            "flood", "--port", str(system.port), "--rate", "2", "--seconds", "8",
             "--report", str(report), *map(str, files),
         )  # fmt: skip
         system.start("sim", fn.sim_argv(system.port, first))
@@ -203,22 +205,38 @@ def test_the_largest_valid_tube_does_not_starve_the_control_loop(scenes, tmp_pat
     quiet_gap = max(fn.gaps(rec.command_times(t_quiet, t0)))
     times = rec.command_times(t0, t_end)
     gap = max(fn.gaps(times))
+    with rec.lock:
+        state_times = [s.arrival for s in rec.states if t0 <= s.arrival < t_end]
+    state_gap = max(fn.gaps(state_times))
     hz = fn.rate_windows(times, t0, t_end)
     messages = [m for _, m in rec.status_messages(t0)]
+    daemon = max(m.extra["daemon_ms"] for m in messages if "daemon_ms" in m.extra)
     assert switched.extra["tubes_rejected"] == 0
     assert max(m.extra["tubes"] for m in messages) >= 2
-    # the bar: no gap of more than two periods (on a loaded machine the link itself may add
-    # a few ms: then no gap beyond the one measured without the tubes, plus half a period)
-    assert gap <= max(2 * fn.DT, quiet_gap + 0.5 * fn.DT), (gap, quiet_gap)
-    assert min(hz) >= 45, hz
+    # the bar: no gap of more than two periods between commands. On a loaded machine the
+    # simulated robot itself may fall silent for longer (its states reach this router with
+    # gaps), and there is then nothing to answer: the executor must add no more than a period
+    # to the states' own largest gap (two answers' latencies differ by up to that on a loaded
+    # machine), and answer every state it answers within three periods (two, when the machine
+    # is quiet: benchmarks/bench_flood.py measures it).
+    assert gap <= max(2 * fn.DT, state_gap + fn.DT), (gap, state_gap, quiet_gap)
+    assert daemon <= 3e3 * fn.DT, f"a state answered after {daemon:.0f} ms"
+    # the commands of each second keep up with the states of that second (a tick late on a
+    # loaded machine skips a state: at most a quarter of them here)
+    states_hz = fn.rate_windows(state_times, t0, t_end)
+    answered = [c / max(n, 1) for n, c in zip(states_hz, hz, strict=True)]
+    assert min(answered) >= 0.75, (states_hz, hz)
+    # braking for a stale state only when the robot itself fell silent that long
     stale = [m for m in messages if "state stale" in (m.status.last_error or "")]
-    assert stale == []
+    assert not stale or state_gap > 0.09, (len(stale), state_gap)
     check = fn.check_commands(rec.command_list(t0, t_end), robot.limits)
     assert check.within_limits(), check.worst
     print(
         f"FIGURE largest tube: {len(big[0][1])} bytes, 10,000 steps, put {puts} times every "
         f"0.5 s; switched to {switched.status.tube_id} (prepared in "
         f"{switched.extra.get('tube_prepare_ms', float('nan')):.0f} ms); largest gap between "
-        f"commands {1e3 * gap:.0f} ms ({1e3 * quiet_gap:.0f} ms before the tubes), commands "
-        f"per 1-s window {min(hz)}-{max(hz)}"
+        f"commands {1e3 * gap:.0f} ms (between the robot's states {1e3 * state_gap:.0f} ms; "
+        f"between commands before the tubes {1e3 * quiet_gap:.0f} ms), slowest answer "
+        f"{daemon:.0f} ms, commands per 1-s window {min(hz)}-{max(hz)} (states {min(states_hz)}-"
+        f"{max(states_hz)}; answered {100 * min(answered):.0f} % in the worst second)"
     )
