@@ -18,7 +18,9 @@ Two parts:
    task's tube. For ``seconds`` without the flood, then for ``seconds`` with a put every 0.5 s
    (from a process of its own), then for ``seconds`` with the same puts on a key no process
    subscribes to (the machine's cost of moving the payloads, without the executor's):
-   the largest gap between the commands this process receives, commands per 1-s window, the
+   the largest gap between the commands this process receives (and between the robot's
+   states: when the loaded machine holds the simulated robot back there is nothing to
+   answer), commands per 1-s window, the
    controller's tick time (status ``tick_time_ms``) and the daemon's state-to-command time
    (``extra.daemon_ms``), median / p99 / max, tubes switched to, and the machine's load.
 
@@ -232,9 +234,11 @@ class _Watch:
         self.lock = threading.Lock()
         self.statuses: list[tuple[float, bytes]] = []
         self.commands: list[float] = []
+        self.states: list[float] = []
         self.subs = [
             session.declare_subscriber(f"pft/{ROBOT}/status", self._status),
             session.declare_subscriber(f"pft/{ROBOT}/command", self._command),
+            session.declare_subscriber(f"pft/{ROBOT}/state", self._state),
         ]
 
     def _status(self, sample: Any) -> None:
@@ -247,11 +251,22 @@ class _Watch:
         with self.lock:
             self.commands.append(t)
 
+    def _state(self, sample: Any) -> None:
+        t = time.monotonic()
+        with self.lock:
+            self.states.append(t)
+
     def window(self, t0: float, t1: float) -> tuple[list[codec.StatusMessage], np.ndarray]:
         with self.lock:
             raw = [s for t, s in self.statuses if t0 <= t < t1]
             times = np.array([t for t in self.commands if t0 <= t < t1])
         return [codec.decode_status(s) for s in raw], times
+
+    def state_gap(self, t0: float, t1: float) -> float:
+        """The largest gap between the robot's states arriving here in [t0, t1) [s]."""
+        with self.lock:
+            times = np.array([t for t in self.states if t0 <= t < t1])
+        return float(np.diff(times).max()) if times.size > 1 else float("nan")
 
     def close(self) -> None:
         for sub in self.subs:
@@ -290,6 +305,7 @@ def _phase(
         "puts": puts,
         "switches": switches,
         "largest_gap_ms": float(1e3 * gaps.max()),
+        "largest_state_gap_ms": 1e3 * watch.state_gap(t0, t1),
         "gap_p99_ms": float(1e3 * np.percentile(gaps, 99)),
         "commands_per_s_min": min(hz) if hz else 0,
         "commands_per_s_max": max(hz) if hz else 0,
@@ -397,6 +413,7 @@ def main(out_dir: Path, seconds: float | None = None) -> dict[str, Any]:
             "puts",
             "switches",
             "gap max ms",
+            "state gap max",
             "gap p99 ms",
             "cmd/s min",
             "tick p50",
@@ -413,6 +430,7 @@ def main(out_dir: Path, seconds: float | None = None) -> dict[str, Any]:
                 p["puts"],
                 p["switches"],
                 p["largest_gap_ms"],
+                p["largest_state_gap_ms"],
                 p["gap_p99_ms"],
                 p["commands_per_s_min"],
                 p["tick"]["median_ms"],

@@ -52,6 +52,13 @@ _CHILD: Final = "import sys; from pft.tubes import main; raise SystemExit(main(s
 """The preparer process's program (``python -c``; as ``-m pft.tubes`` its classes would be
 ``__main__``'s, which the daemon cannot unpickle)."""
 
+PREPARER_DUTY: Final = 0.25
+"""The most of its time the preparer process spends preparing: after a preparation that took
+T it waits at least ``T (1 - duty) / duty`` before the next (3 T), besides
+``min_interval``. Its priority cannot keep it off a shared core (two hyperthreads of one core
+slow each other whatever their priorities): the duty cycle bounds what a flood of the
+largest tubes costs the control loop's core."""
+
 PREPARER_NICE: Final = 19
 """How much the preparer process lowers its priority (``os.nice``), so that on a busy machine
 the control loop gets the processor first."""
@@ -268,7 +275,8 @@ def serve(stdin: IO[bytes], stdout: IO[bytes]) -> int:
     length, the name, the payload). Each output message is a pickled ``("ready", None)`` once
     it takes payloads (subscribed, with a source), then ``("tube", PreparedTube)`` or, when
     recording, ``("record", payload bytes)``. The newest payload
-    waiting is prepared, at most one per ``min_interval``. Returns 0 when its input ends.
+    waiting is prepared, at most one per ``min_interval`` and within the duty cycle
+    :data:`PREPARER_DUTY`. Returns 0 when its input ends.
     """
     first = _read(stdin)
     if first is None:
@@ -340,10 +348,13 @@ def serve(stdin: IO[bytes], stdout: IO[bytes]) -> int:
             data: bytes = payload if isinstance(payload, bytes) else payload.to_bytes()
             if source is not None and source.get("record"):
                 send("record", data)
+            started = time.monotonic()
             prepared = _prepare_any(data, name)
             have_tube = have_tube or prepared.data is not None
             send("tube", prepared)
-            next_at = time.monotonic() + min_interval
+            spent = time.monotonic() - started
+            rest = spent * (1.0 - PREPARER_DUTY) / PREPARER_DUTY
+            next_at = time.monotonic() + max(min_interval, rest)
     finally:
         if session is not None:
             session.close()
