@@ -55,9 +55,12 @@ _CHILD: Final = "import sys; from pft.tubes import main; raise SystemExit(main(s
 PREPARER_DUTY: Final = 0.25
 """The most of its time the preparer process spends preparing: after a preparation that took
 T it waits at least ``T (1 - duty) / duty`` before the next (3 T), besides
-``min_interval``. Its priority cannot keep it off a shared core (two hyperthreads of one core
-slow each other whatever their priorities): the duty cycle bounds what a flood of the
-largest tubes costs the control loop's core."""
+``min_interval``. Its priority keeps it from taking the processor from the control loop, not
+from slowing it (caches and memory bandwidth are shared, and a virtual machine's processors
+may be hyperthreads of one core): the duty cycle bounds what a flood of the largest tubes
+costs. With it, ``benchmarks/bench_flood.py`` measured the flood's cost to the executor's
+tick within the run-to-run spread of the loaded test machine; without it, tick p99 rose
+from 13 to 19 ms in one run (it is not certain which of these causes it was)."""
 
 PREPARER_NICE: Final = 19
 """How much the preparer process lowers its priority (``os.nice``), so that on a busy machine
