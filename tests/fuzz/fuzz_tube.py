@@ -191,6 +191,28 @@ def _tube_non_spd(draw: st.DrawFn, doc: Doc) -> Case:
     return Case("non_spd", dumps(new), "invalid", note=f"{path_text(path)}: {defect}")
 
 
+def _tube_out_of_bounds(draw: st.DrawFn, doc: Doc) -> Case:
+    """Beyond the format's bounds: more than MAX_STEPS steps, or a position covariance whose
+    standard deviation is under 1e-4 m or over 1e3 m along some axis (otherwise valid)."""
+    from learner.tube import MAX_STEPS
+
+    obj = doc.obj
+    n, d = len(obj["mean"]), obj["dimension"]
+    which = draw(st.sampled_from(["steps", "tiny", "huge"]))
+    if which == "steps":
+        reps = MAX_STEPS // n + 1
+        new = dict(obj)
+        for key in ("mean", "covariance", "contact"):
+            new[key] = obj[key] * reps
+        return Case("out_of_bounds", dumps(new), "invalid", note=f"{n * reps} steps")
+    k = draw(st.integers(0, n - 1))
+    std = draw(st.floats(1e-9, 9e-5)) if which == "tiny" else draw(st.floats(1.1e3, 1e6))
+    c = np.eye(d) * std**2
+    c[0, 0] = 1e-2  # one axis within the bounds: the other(s) out
+    new = set_at(obj, ("covariance", k), c.tolist())
+    return Case("out_of_bounds", dumps(new), "invalid", note=f"covariance[{k}]: std {std:g} m")
+
+
 def _tube_wrong_shape(draw: st.DrawFn, doc: Doc) -> Case:
     obj = doc.obj
     n, d = len(obj["mean"]), obj["dimension"]
@@ -290,6 +312,7 @@ def tube_decoder() -> Decoder:
             "wrong_shape": from_docs(docs, _tube_wrong_shape),
             "non_spd": from_docs(docs, _tube_non_spd),
             "time_backwards": from_docs(docs, _tube_time_backwards),
+            "out_of_bounds": from_docs(docs, _tube_out_of_bounds),
         },
     )
 
