@@ -23,7 +23,8 @@ from robot_models.errors import (
 )
 from robot_models.ik import IKResult, solve_positions
 from robot_models.kinematics import Kinematics
-from robot_models.robot import FloatArray, JointLimits, Robot, available, load
+from robot_models.robot import FloatArray, JointLimits, Robot
+from robot_models.robot_file import available, load
 from robot_models.support import com_margin, convex_hull, polygon_margin
 
 __all__ = [

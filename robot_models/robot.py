@@ -300,35 +300,3 @@ def joint_limits_from_model(model: pin.Model, floating_base: bool, a_max: ArrayL
         a_max=np.asarray(a_max, dtype=np.float64),
         effort=np.array(model.effortLimit[sv]),
     )
-
-
-def available() -> list[str]:
-    """Names that :func:`load` accepts: the shipped robot files, sorted."""
-    from robot_models.robot_file import shipped
-
-    return list(shipped())
-
-
-def load(name_or_file: str | Path, *, fixed_base: bool = False) -> Robot:
-    """Load a robot by name or from a robot file.
-
-    Args:
-        name_or_file: a built-in name (:func:`available`: ``"athlete"``, ``"panda"``, ...;
-            each is a robot file shipped in ``robot_models/robots/``) or the path of a robot
-            file (a :class:`~pathlib.Path`, or a string ending in ``.toml``; format:
-            ``docs/robots.md``).
-        fixed_base: True bolts a floating base to the world at its default configuration's
-            base pose (ATHLETE: nq = nv = 36 instead of nq = 43, nv = 42). Fixed-base robots
-            ignore it.
-
-    Returns:
-        A new :class:`Robot` (each call parses the files again).
-
-    Raises:
-        UnknownRobot: for a name not in :func:`available`; the message lists them.
-        RobotFileError: for anything wrong in the robot file or its URDF / SRDF, naming the
-            file and the key.
-    """
-    from robot_models.robot_file import load_file, resolve
-
-    return load_file(resolve(name_or_file), fixed_base=fixed_base)

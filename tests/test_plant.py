@@ -8,8 +8,8 @@ from executor.state import Command
 from pft.errors import PftError
 from pft.sim.disturbance import ChassisPush, JointImpulse, ToolForce
 from pft.sim.plant import Plant, PlantConfig, PlantError, UnknownJoint, UnsupportedDisturbance
+from robot_models import load
 from robot_models.kinematics import Kinematics
-from robot_models.robot import load
 
 HP = 1  # limb1_hp: a pitch joint, v_max 0.3 rad/s, a_max 0.6 rad/s^2
 HY = 0  # limb1_hy: a yaw joint, v_max 0.5 rad/s
