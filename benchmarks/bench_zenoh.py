@@ -108,7 +108,7 @@ def _codecs() -> tuple[list[list[object]], dict[str, Any]]:
         return json.dumps(obj).encode()
 
     def command_json() -> bytes:
-        return json.dumps({"schema": "pft.command/1", **command.to_dict()}).encode()
+        return json.dumps({"schema": "pft.command/2", **command.to_dict()}).encode()
 
     sj, cj = state_json(), command_json()
     sb, cb = codec.encode_state(state), codec.encode_command(command)

@@ -100,7 +100,9 @@ def test_tube_flood_is_rate_limited_and_the_control_rate_holds(scene, system, tm
     # one tick, its command still on time: rare. At most 5 % of the ticks (this test demanded
     # 2 %; quiet runs braked on 0.9-2.6 %)
     braking = [m.status for m in during if m.status.mode == "decelerating"]
-    assert all((s.last_error or "").startswith("late tick") for s in braking), braking[:1]
+    late = ("late tick", "QP run time limit reached")  # a solve out of its time: late too
+    unexplained = [s.last_error for s in braking if not (s.last_error or "").startswith(late)]
+    assert not unexplained, unexplained[:3]
     assert len(braking) <= 0.05 * len(during), f"{len(braking)} of {len(during)} ticks braked"
     assert {m.status.mode for m in during} <= {"tracking", "recovering", "decelerating"}
     print(

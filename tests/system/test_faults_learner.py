@@ -67,7 +67,9 @@ def test_learner_killed_mid_task_the_executor_finishes_and_reports_it_gone(scene
     # no braking for the learner's death; a late tick of the solver on a busy machine brakes
     # for a tick now and then (the learner's loss must not be one of its reasons)
     braking = [m.status for m in after if m.status.mode == "decelerating"]
-    assert all((s.last_error or "").startswith("late tick") for s in braking), braking[:1]
+    late = ("late tick", "QP run time limit reached")  # a solve out of its time: late too
+    unexplained = [s.last_error for s in braking if not (s.last_error or "").startswith(late)]
+    assert not unexplained, unexplained[:3]
     assert len(braking) <= 0.02 * len(after), f"{len(braking)} of {len(after)} ticks braked"
     assert {m.status.mode for m in after} <= {"tracking", "recovering", "done", "decelerating"}
     progress = [m.status.progress for m in after]

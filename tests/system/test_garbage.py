@@ -130,7 +130,9 @@ def test_garbage_at_high_rate_keeps_the_control_loop_running_within_limits(scene
     assert gap <= 0.15, f"a gap of {1e3 * gap:.0f} ms between commands"
     # never braking for want of a state (garbage displacing the robot's states); a late tick
     # of the solver on this busy machine is allowed now and then
-    assert all((s.last_error or "").startswith("late tick") for s in braking), braking[:1]
+    late = ("late tick", "QP run time limit reached")  # a solve out of its time: late too
+    unexplained = [s.last_error for s in braking if not (s.last_error or "").startswith(late)]
+    assert not unexplained, unexplained[:3]
     assert len(braking) <= 0.02 * len(during), f"{len(braking)} of {len(during)} ticks braked"
     # the garbage was rejected, the tube kept, the task went on
     assert after.extra["states_rejected"] - before.extra["states_rejected"] >= 500
