@@ -20,9 +20,10 @@ disagree (its variables cannot be identified); nothing raises for one bad label.
 label's segments get the frame its demonstrations agree best in, once, at construction
 (:attr:`LabelModel.frames`); its tubes are made in those frames.
 
-**Settings from the data** (:mod:`learner.model_selection`): unless given, each label's
-covariance floor and number of similar demonstrations are chosen by cross-validation on its
-own demonstrations, once, at construction (:attr:`LabelModel.settings`).
+**Settings from the data** (:mod:`learner.model_selection`): unless given, each label's number
+of similar demonstrations is chosen by cross-validation on its own demonstrations, and one
+covariance floor for all labels by the sum of their cross-validated scores
+(:func:`common_floor`), once, at construction (:attr:`LabelModel.settings`).
 
 **Several patterns per label** (:mod:`learner.multimodel`): with ``split=True`` (default) each
 label's set is split into patterns once, at construction; a label is scored by its best
@@ -70,6 +71,7 @@ __all__ = [
     "LabelModel",
     "Recognizer",
     "Score",
+    "common_floor",
     "scene_key",
     "structure_mismatch",
     "tube_log_likelihood",
@@ -232,6 +234,41 @@ def structure_mismatch(model: LabelModel, demo: Demonstration, n_keys: int) -> s
     return ""
 
 
+def common_floor(models: Sequence[LabelModel]) -> float | None:
+    """The floor ratio that serves every label best on its own held-out demonstrations.
+
+    Every label's cross-validation (:attr:`LabelModel.settings`) gives its mean held-out
+    score for every floor of the grid, with its chosen number of demonstrations; the floor of
+    the largest sum over the labels wins. One floor for all labels keeps their scores equally
+    sharp: a label whose own demonstrations agree closely would otherwise get a narrow tube
+    that outscores the others on any path that happens to lie near it (``docs/learner.md``,
+    Choosing the floor and the demonstrations).
+
+    Args:
+        models: the label models.
+
+    Returns:
+        The floor as a fraction of each label's scene scale, or None when no label has
+        cross-validated settings on a common grid.
+    """
+    rows = []
+    grid = None
+    for m in models:
+        st = m.settings
+        if st is None or m.error or not np.isfinite(st.scores).any():
+            continue
+        if grid is None:
+            grid = st.floors
+        elif st.floors.shape != grid.shape or not np.allclose(st.floors, grid):
+            return None
+        best = int(np.argmax(np.max(np.where(np.isfinite(st.scores), st.scores, -np.inf), axis=1)))
+        rows.append(st.scores[best])
+    if grid is None or not rows:
+        return None
+    total = np.sum(np.where(np.isfinite(rows), rows, -1e300), axis=0)
+    return float(grid[int(np.argmax(total))])
+
+
 class Recognizer:
     """Scores test demonstrations against the tubes of every label of a training set.
 
@@ -246,7 +283,8 @@ class Recognizer:
         split_ratio: split threshold (:data:`learner.multimodel.DEFAULT_SPLIT_RATIO`).
         pin_start: pin every tube's start to the test's first sample.
         floor_ratio: smallest tube standard deviation as a fraction of the scene scale; None:
-            chosen per label by cross-validation, or 0.02 when ``cross_validate`` is False.
+            chosen by cross-validation, one floor for every label (:func:`common_floor`), or
+            0.02 when ``cross_validate`` is False.
         cache_size: number of tubes kept.
         frames: choose every label's segment frames (:mod:`learner.frame_choice`); False:
             the paper's ``keys`` normalisation only.
@@ -306,6 +344,7 @@ class Recognizer:
                 if model_cache is not None:
                     model_cache[key] = model
             self.models[label] = model
+        self.chosen_floor: float | None = common_floor(list(self.models.values()))
 
     @staticmethod
     def _model(label: str, demos: list[Demonstration], o: _ModelOptions) -> LabelModel:
@@ -343,9 +382,10 @@ class Recognizer:
     def settings_of(self, label: str) -> tuple[int | None, float]:
         """The number of similar demonstrations and the floor ratio the tubes of a label use.
 
-        Explicit constructor arguments win; then the label's cross-validated choice; then the
-        tube maker's defaults (``min(D, 10)`` and :data:`~learner.construction.
-        DEFAULT_FLOOR_RATIO`).
+        Explicit constructor arguments win; then the cross-validated choices: the label's own
+        number of demonstrations and the floor common to every label
+        (:attr:`chosen_floor`); then the tube maker's defaults (``min(D, 10)`` and
+        :data:`~learner.construction.DEFAULT_FLOOR_RATIO`).
 
         Raises:
             UnknownLabel: ``label`` is not one of :attr:`labels`.
@@ -358,7 +398,7 @@ class Recognizer:
             n_similar = chosen.n_similar
         floor = self.floor_ratio
         if floor is None:
-            floor = chosen.floor_ratio if chosen is not None else DEFAULT_FLOOR_RATIO
+            floor = self.chosen_floor if self.chosen_floor is not None else DEFAULT_FLOOR_RATIO
         return n_similar, float(floor)
 
     def clear_cache(self) -> None:

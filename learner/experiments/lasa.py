@@ -368,7 +368,7 @@ class FloorCurve:
         shapes: the shapes.
         floors: the fixed floors, fractions of each label's scene scale, shape (F,).
         correct: per floor, per held-out case, whether it was classified right, shape (F, C).
-        chosen_correct: per case, right with every label's cross-validated floor, shape (C,).
+        chosen_correct: per case, right with the cross-validated floor, shape (C,).
         cases: (shape, index) of every held-out case, in order.
         seconds: wall time [s].
     """
@@ -403,6 +403,10 @@ class FloorCurve:
             out[tag] = {"per_floor": per.tolist(), "cross_validated": chosen}
         out["wrong_with_cross_validated_floor"] = [
             list(c) for c, ok in zip(self.cases, self.chosen_correct, strict=True) if not ok
+        ]
+        out["wrong_per_floor"] = [
+            [list(c) for c, ok in zip(self.cases, row, strict=True) if not ok]
+            for row in self.correct
         ]
         out["seconds"] = self.seconds
         return out
@@ -478,8 +482,9 @@ def floor_curve(
     Every held-out demonstration is scored under every label's tubes made once at the
     smallest floor; a higher floor lifts the eigenvalues further, which is the same as making
     the tube there (:func:`learner.model_selection.floor_scores`), so the whole curve costs
-    one leave-one-out pass. The last column is recognition with each label's floor chosen by
-    cross-validation on its own training demonstrations (:mod:`learner.model_selection`).
+    one leave-one-out pass. The last column is recognition with the floor chosen by
+    cross-validation on the fold's training demonstrations (one for every label,
+    :func:`learner.recognition.common_floor`).
 
     Args:
         data_dir: a folder of LASA ``.mat`` files (default the bundled dataset).
@@ -525,7 +530,7 @@ def format_floor_curve(curve: FloorCurve) -> str:
     multi, m_cv = curve.accuracy(True)
     for f, a, b in zip(np.asarray(curve.floors), single, multi, strict=True):
         lines.append(f"  {f:.4f}  {100 * a:6.1f} %  {100 * b:6.1f} %")
-    lines.append(f"  chosen  {100 * s_cv:6.1f} %  {100 * m_cv:6.1f} %  (cross-validated per label)")
+    lines.append(f"  chosen  {100 * s_cv:6.1f} %  {100 * m_cv:6.1f} %  (cross-validated)")
     return "\n".join(lines)
 
 
@@ -544,7 +549,7 @@ def plot_floor_curve(
         floors: the fixed floors, fractions of L, shape (F,).
         single: accuracy on the single-pattern shapes per floor, shape (F,).
         multi: accuracy on the multi-pattern shapes per floor, shape (F,).
-        chosen: (single, multi) accuracy with every label's cross-validated floor.
+        chosen: (single, multi) accuracy with the cross-validated floor.
         path: the PNG file to write.
         old_floor: the former fixed floor, marked on the axis.
 
@@ -564,7 +569,7 @@ def plot_floor_curve(
         100 * chosen[0],
         color="tab:green",
         linewidth=1,
-        label=f"floor chosen per label: {100 * chosen[0]:.1f} % / {100 * chosen[1]:.1f} %",
+        label=f"cross-validated floor: {100 * chosen[0]:.1f} % / {100 * chosen[1]:.1f} %",
     )
     ax.axvspan(old_floor / np.sqrt(10), old_floor * np.sqrt(10), color="0.9", zorder=0,
                label="10x around the old floor 0.02")  # fmt: skip
