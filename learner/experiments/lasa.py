@@ -561,7 +561,7 @@ def plot_floor_curve(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    fig, ax = plt.subplots(figsize=(6.4, 4.4))
     f = np.asarray(floors, dtype=float)
     ax.semilogx(f, 100 * np.asarray(single), "o-", label="single-pattern shapes, fixed floor")
     ax.semilogx(f, 100 * np.asarray(multi), "s--", label="Multi_Models_1-4, fixed floor")
@@ -579,7 +579,7 @@ def plot_floor_curve(
     ax.set_title("LASA leave-one-out, PFT, all 30 shapes")
     low = float(min(np.min(single), np.min(multi)))
     ax.set_ylim(min(90.0, 100 * low - 2), 100.8)
-    ax.legend(fontsize=7, loc="lower left")
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.18), ncol=2)
     fig.tight_layout()
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
