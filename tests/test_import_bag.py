@@ -198,3 +198,26 @@ def test_a_truncated_mcap_is_refused_unless_asked_for(tmp_path, capsys):
     assert main(["import-bag", str(path), "-o", str(out), "--tool", "tool0", "--truncated"]) == 0
     demo = read_demonstration(out / "cut.csv")
     assert demo.t[-1] == pytest.approx(1.9)
+
+
+def test_a_latched_transform_arriving_late_moves_the_earlier_samples_to_the_new_root():
+    """``/tf_static``'s world -> base reaches a late subscriber after base -> tool0 (a race on the
+    live bus): the take's earlier samples are composed with it, so no take mixes roots."""
+    from pft.recording.demos import TakeBuilder, parse_spec
+
+    spec = parse_spec("tool0", ["box=world_box"], None, rate=10.0)
+    builder = TakeBuilder(spec, None)
+    tf = T["tf2_msgs/msg/TFMessage"]
+    builder.tf(0.0, tf(transforms=[transform("world", "world_box", (1.0, 0.5, 0.0))]))
+    for i in range(30):
+        t = 0.05 * i
+        if i == 10:  # the latched transform, late, rotated 90 degrees about z
+            q = (np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4))
+            builder.tf(t, tf(transforms=[transform("world", "base", (1.0, 0.0, 0.0), q)]))
+        builder.tf(t, tf(transforms=[transform("base", "tool0", tool_at(t))]))
+    demo = builder.demonstration("take", "push", "the bus")
+    # base x maps to world y: the tool at (1, 0.1 t, 0.3) from the first row on
+    np.testing.assert_allclose(demo.effector[:, 0], 1.0, atol=1e-12)
+    np.testing.assert_allclose(demo.effector[:, 2], 0.3, atol=1e-12)
+    y = demo.effector[:, 1]
+    assert np.all(np.diff(y) > 0) and 0.0 <= y[0] and y[-1] <= 0.15  # base x, now world y

@@ -317,11 +317,29 @@ class TakeBuilder:
             self.frames_seen.update((child, parent))
         for p in (self.spec.tool, *self.spec.objects):
             if p.frame is not None and not p.robot and p.topic is None:
+                self._reexpress(self._series[p.name])
                 placed = self._place(p.frame)
                 if placed is not None:
                     root, pos, quat = placed
                     self._series[p.name].add(t, pos, quat, root, p.label)
                     self._seen(t)
+
+    def _reexpress(self, series: _Series) -> None:
+        """Samples placed in a frame that has since got a parent, moved to the tree's new root.
+
+        A latched transform above the old root (``/tf_static``'s ``world -> base`` reaching a
+        late subscriber after the first ``base -> tool0``) is composed into the earlier samples,
+        so a take never mixes roots.
+        """
+        if series.frame is None or series.frame not in self._tf:
+            return
+        placed = self._place(series.frame)
+        if placed is None:
+            return
+        root, pos, quat = placed
+        series.p = [_rotate(quat, p) + pos for p in series.p]
+        series.q = [_quat_mul(quat, q) for q in series.q]
+        series.frame = root
 
     def _place(self, frame: str) -> tuple[str, np.ndarray, np.ndarray] | None:
         """The pose of ``frame`` in its tree's root, composed up the chain, or None."""
