@@ -81,7 +81,11 @@ def test_replay_draws_the_figures_and_prints_the_demos_summary(demo, tmp_path):
         timeout=120,
     )
     assert done.returncode == 0, done.stderr
-    summary = [line for line in stdout.splitlines() if not line.startswith(("report", "record", "demo: bus on"))]
+    summary = [
+        line
+        for line in stdout.splitlines()
+        if not line.startswith(("report", "record", "demo: bus on"))
+    ]
     assert done.stdout.splitlines()[: len(summary)] == summary
     for name in ("tube_path.png", "mahalanobis.png", "joints.png"):
         assert (figures / name).stat().st_size > 10_000
