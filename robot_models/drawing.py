@@ -9,18 +9,23 @@ change). What is drawn:
   (ATHLETE); robots with mesh geometry (panda, ur5) are drawn as skeletons;
 - the world frame and the tool frame as red/green/blue (x/y/z) axes; stance frames as dots;
 - the ground plane z = 0; for a robot with stance frames, the support polygon of the stance
-  wheels' contact points, the centre of mass and its ground projection, with the margin.
+  wheels' contact points, the centre of mass and its ground projection, with the margin;
+- a legend of every kind of thing drawn, and a caption under the axes: the robot, the
+  configuration, its joint count and base, and what the picture shows.
 """
 
 from __future__ import annotations
 
 import math
+import textwrap
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 from numpy.typing import ArrayLike
 
@@ -30,6 +35,28 @@ from robot_models.support import com_margin, contact_points, convex_hull
 
 _SEGMENTS = 20  # facets of a drawn cylinder
 _AXIS_COLOURS = ("#d62728", "#2ca02c", "#1f77b4")
+_CAPTION_LINE = 110  # characters per caption line
+
+
+def _legend(ax: Any, shapes: bool, support: bool) -> None:
+    """One legend entry per kind of thing drawn, under the axes."""
+    handles: list[Any] = [
+        Line2D([], [], color="#202020", linewidth=1.4, marker="o", markersize=2.5,
+               label="links (joint to joint)"),
+        *(Line2D([], [], color=c, linewidth=2.0, label=f"{a} axis (world and tool frames)")
+          for a, c in zip("xyz", _AXIS_COLOURS, strict=True)),
+        Patch(facecolor="#d8cfb8", alpha=0.6, label="ground, z = 0"),
+    ]  # fmt: skip
+    if shapes:
+        handles.append(Patch(facecolor="#c8c8c0", edgecolor="#8c9196", label="collision shapes"))
+    if support:
+        handles += [
+            Patch(facecolor="#2ca02c", alpha=0.35, edgecolor="#1d6b1d", label="support polygon"),
+            Line2D([], [], color="#1d6b1d", marker="o", linestyle="", label="stance contacts (feet, wheels)"),
+            Line2D([], [], color="#9467bd", marker="*", linestyle="--", markersize=9,
+                   label="centre of mass, and its ground projection"),
+        ]  # fmt: skip
+    ax.legend(handles=handles, loc="upper left", fontsize=7, framealpha=0.85)
 
 
 def _box_faces(half: FloatArray, pose: pin.SE3) -> list[FloatArray]:
@@ -181,6 +208,14 @@ def draw_robot(
     caption = title or robot.name
     if shapes:
         caption += f"\nhighest point {float(np.max(pts[:, 2])):.2f} m above the ground"
+    base = "floating base" if robot.stance_frames else "fixed base"
+    notes = [
+        f"{robot.name}: {robot.model.nq} configuration variables, {base}.",
+        f"The tool frame {robot.tool_frame!r} is labelled; axes are 15 % (world) and 12 % (tool)"
+        " of the robot's size.",
+        "Links are drawn as lines between joint origins"
+        + (", with the URDF's collision boxes and cylinders." if shapes else "."),
+    ]
     on_ground = _ground_frames(robot, kin)
     if len(on_ground) >= 3:
         contacts = contact_points(kin, on_ground)
@@ -195,7 +230,13 @@ def draw_robot(
         ax.plot([com[0], com[0]], [com[1], com[1]], [com[2], 0.0], "--", color="#9467bd")
         ax.scatter(com[0], com[1], 0.0, color="#9467bd", s=20)
         margin = com_margin(kin, on_ground)
-        caption += f"\nCoM {margin:.2f} m inside the support polygon of {len(on_ground)} wheels"
+        caption += (
+            f"\nCoM {margin:.2f} m inside the support polygon of {len(on_ground)} stance contacts"
+        )
+        notes.append(
+            "Green: the convex hull of the stance contacts on the ground; the star is the centre"
+            " of mass, its margin the distance from its ground projection to the hull's edge."
+        )
 
     lo3 = np.append(lo, 0.0)
     hi3 = np.append(hi, max(float(np.max(pts[:, 2])), 0.1 * reach))
@@ -208,7 +249,10 @@ def draw_robot(
     ax.set_zlabel("z [m]")
     ax.view_init(elev=elev, azim=azim)
     ax.set_title(caption, fontsize=10)
-    fig.tight_layout()
+    _legend(ax, bool(shapes), len(on_ground) >= 3)
+    lines = textwrap.wrap(" ".join(notes), width=_CAPTION_LINE)
+    fig.text(0.01, 0.01, "\n".join(lines), ha="left", va="bottom", fontsize=7)
+    fig.tight_layout(rect=(0.0, 0.03 * len(lines) + 0.01, 1.0, 1.0))
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=dpi, bbox_inches="tight", pad_inches=0.15)
     return path
