@@ -63,16 +63,23 @@ from learner.tube import Tube
 
 __all__ = [
     "OBSERVATION_RATIO",
+    "SUPPORT_SIGNIFICANCE",
     "ConditionedTube",
     "ViaPoint",
+    "check_support",
     "condition_build",
     "condition_pft",
     "correlation_length",
+    "support_distances",
+    "support_radius",
     "via_points_from_obj",
 ]
 
 OBSERVATION_RATIO = 1e-3
 """Standard deviation of a via-point observation as a fraction of its tolerance."""
+
+SUPPORT_SIGNIFICANCE = 1e-3
+"""A via-point farther from the tube than the (1 - this) quantile is outside its support."""
 
 
 @dataclass(frozen=True)
@@ -111,7 +118,11 @@ def _check_via(v: ViaPoint, dim: int, where: str) -> ViaPoint:
             f"(the tube is {dim}-D)"
         )
     tol = v.tolerance
-    if tol is not None and not (np.isfinite(tol) and tol > 0):
+    if tol is not None and (
+        isinstance(tol, bool)
+        or not isinstance(tol, int | float | np.floating)
+        or not (np.isfinite(tol) and tol > 0)
+    ):
         raise TubeConstructionError(f"{where}: tolerance must be a positive length, got {tol!r}")
     return ViaPoint(float(phase), p, None if tol is None else float(tol))
 
@@ -147,9 +158,16 @@ def via_points_from_obj(obj: object, dim: int, source: str = "via") -> list[ViaP
                 f"{where}: needs 'phase' and 'point' (and at most 'tolerance'); missing "
                 f"{missing}, unknown {unknown}"
             )
+        raw = entry["point"]
+        if not isinstance(raw, list) or not all(
+            isinstance(x, int | float) and not isinstance(x, bool) for x in raw
+        ):
+            raise TubeConstructionError(
+                f"{where}: point must be a list of {dim} numbers, got {raw!r:.60}"
+            )
         try:
-            point = np.asarray(entry["point"], dtype=np.float64)
-        except (TypeError, ValueError) as exc:
+            point = np.asarray(raw, dtype=np.float64)
+        except (TypeError, ValueError, OverflowError) as exc:
             raise TubeConstructionError(f"{where}: point is not a list of numbers") from exc
         out.append(_check_via(ViaPoint(entry["phase"], point, entry.get("tolerance")), dim, where))
     return out
@@ -355,3 +373,94 @@ def condition_pft(
         vias.append(ViaPoint(1.0, np.asarray(goal, dtype=np.float64)))
     build = build_pft(demos, env_new, variables, **build_kwargs)
     return condition_build(build, vias, tolerance=tolerance)
+
+
+def support_radius(dim: int, significance: float = SUPPORT_SIGNIFICANCE) -> float:
+    """The largest Mahalanobis distance of a point inside the tube's support.
+
+    Args:
+        dim: the tube's dimension d (2 or 3).
+        significance: the tail probability left outside, in (0, 1).
+
+    Returns:
+        ``sqrt(chi2(1 - significance; d))`` [standard deviations]: 3.72 for d = 2 and 4.03
+        for d = 3 at the default level.
+    """
+    from scipy.stats import chi2
+
+    return float(np.sqrt(chi2.ppf(1.0 - significance, dim)))
+
+
+def support_distances(tube: Tube, via: Sequence[ViaPoint]) -> list[float]:
+    """The Mahalanobis distance of every via-point from the unconditioned tube at its phase.
+
+    The tube's Gaussian at phase ``T`` is the linear interpolation of the two nearest steps'
+    means and covariances (the same weights conditioning uses).
+
+    Args:
+        tube: the tube, before conditioning.
+        via: the via-points (phases in [0, 1], points of the tube's dimension).
+
+    Returns:
+        Per via-point, ``sqrt((x - mu_T)^T C_T^-1 (x - mu_T))`` [standard deviations].
+
+    Raises:
+        TubeConstructionError: a via-point's phase or dimension is wrong.
+    """
+    n_steps, dim = tube.mean.shape
+    mean = np.asarray(tube.mean, dtype=np.float64)
+    cov = np.asarray(tube.covariance, dtype=np.float64)
+    out = []
+    for i, v in enumerate(via):
+        v = _check_via(v, dim, f"via-point {i}")
+        ws = _weights(v.phase, n_steps)
+        mu = sum(w * mean[s] for s, w in ws)
+        c = sum(w * cov[s] for s, w in ws)
+        diff = v.point - np.asarray(mu)
+        out.append(float(np.sqrt(diff @ np.linalg.solve(np.asarray(c), diff))))
+    return out
+
+
+def check_support(
+    tube: Tube,
+    via: Sequence[ViaPoint],
+    names: Sequence[str] | None = None,
+    *,
+    significance: float = SUPPORT_SIGNIFICANCE,
+) -> None:
+    """Refuse via-points the demonstrations never came near.
+
+    Conditioning can pull a tube through any point, but a point far outside the tube at its
+    phase is one no demonstration showed: the conditioned tube would be an extrapolation,
+    not the motion. A via-point is inside the support when its Mahalanobis distance from the
+    unconditioned tube at its phase (:func:`support_distances`) is at most
+    :func:`support_radius` (the ``1 - significance`` quantile of the distance of a point
+    drawn from the tube there).
+
+    Args:
+        tube: the tube, before conditioning.
+        via: the via-points.
+        names: how each via-point is named in the message (e.g. ``--via 0.5,1,2``);
+            default ``via-point i``.
+        significance: see :func:`support_radius`.
+
+    Raises:
+        TubeConstructionError: naming the first via-point outside the support, its distance,
+            the limit, and the tube's mean and standard deviation at that phase.
+    """
+    n_steps, dim = tube.mean.shape
+    labels = list(names) if names is not None else [f"via-point {i}" for i in range(len(via))]
+    limit = support_radius(dim, significance)
+    for i, dist in enumerate(support_distances(tube, via)):
+        if dist <= limit:
+            continue
+        ws = _weights(float(via[i].phase), n_steps)
+        mu = sum(w * np.asarray(tube.mean)[s] for s, w in ws)
+        c = sum(w * np.asarray(tube.covariance)[s] for s, w in ws)
+        sd = float(np.sqrt(np.max(np.linalg.eigvalsh(np.asarray(c)))))
+        where = ", ".join(f"{x:.4g}" for x in np.asarray(mu))
+        raise TubeConstructionError(
+            f"{labels[i]}: outside the demonstrations' support: the point is {dist:.3g} "
+            f"standard deviations from the tube at phase {float(via[i].phase):g} (mean "
+            f"[{where}], largest standard deviation {sd:.3g}); at most {limit:.3g} pass"
+        )

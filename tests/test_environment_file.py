@@ -239,5 +239,9 @@ def test_schema_defs_match_the_tube_schema():
     for name in ("entry", "position"):
         assert env_schema["$defs"][name] == tube_schema["$defs"][name]
     tube_env = tube_schema["$defs"]["environment"]
-    for key in ("propertyNames", "additionalProperties"):
-        assert env_schema[key] == tube_env[key]
+    assert env_schema["additionalProperties"] == tube_env["additionalProperties"]
+    assert env_schema["propertyNames"]["pattern"] == tube_env["propertyNames"]["pattern"]
+    # a tube's environment is an environment alone: "via" (a request's via-points) is no point
+    assert env_schema["propertyNames"]["not"] == {"const": "effector"}
+    assert tube_env["propertyNames"]["not"] == {"enum": ["effector", "via"]}
+    assert set(env_schema["properties"]) == {"via"}

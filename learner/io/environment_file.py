@@ -13,8 +13,10 @@ is not part of its environment). The same format is the Zenoh payload of
 ``pft/<robot>/environment``, the ``environment`` member of a tube, and the file given to
 ``pft learn``; ``learner/io/schemas/environment.schema.json`` describes it for other tools.
 ``{}`` is the environment of a motion without objects (the readers take it with
-``allow_empty=True``). An unknown key in an entry is an error naming it and the nearest known
-key (``entry 'box': unknown key(s) ['positon'] (did you mean 'position' for 'positon'?)``).
+``allow_empty=True``). ``via`` is not a point name: a request to the learner uses it for
+via-points (:mod:`learner.io.environment_request`). An unknown key in an entry is an error
+naming it and the nearest known key (``entry 'box': unknown key(s) ['positon'] (did you mean
+'position' for 'positon'?)``).
 """
 
 from __future__ import annotations
@@ -39,6 +41,9 @@ DEFAULT_MAX_BYTES = 16 * 1024 * 1024
 """Largest environment payload accepted by default [bytes] (16 MiB)."""
 
 _ENTRY_KEYS = ("position", "yaw", "quaternion")
+
+VIA_KEY = "via"
+"""The member of a learner request that holds via-points (not a point name)."""
 
 
 _KEY_ALIASES = {
@@ -135,6 +140,12 @@ def environment_from_obj(
                 "starting with a letter or '_')"
             )
         where = f"{source}: entry {clip_repr(key)}"
+        if key == VIA_KEY:
+            raise EnvironmentFileError(
+                f"{source}: {VIA_KEY!r} is not a point: the name is kept for the via-points of a "
+                "request to the learner (pft/<robot>/environment, a tube query, pft learn --env), "
+                "which an environment alone does not take"
+            )
         if key == EFFECTOR:
             raise EnvironmentFileError(f"{where}: the robot's point is not part of its environment")
         if isinstance(entry, dict):
@@ -334,6 +345,7 @@ def write_environment(path: str | Path, env: Environment) -> None:
 
 __all__ = [
     "DEFAULT_MAX_BYTES",
+    "VIA_KEY",
     "environment_from_json",
     "environment_from_obj",
     "environment_to_json",

@@ -11,6 +11,10 @@ per test, one per line::
 
 sorted best first; a label that cannot explain the test has ``log_likelihood`` null and a
 reason, and ``label`` is null when no label can.
+
+The covariance floor: by default the one cross-validation on the training sets chooses, one
+for every label (:func:`learner.recognition.common_floor`); ``--floor-ratio F`` gives it
+instead. One line on stderr says which floor the tubes use.
 """
 
 from __future__ import annotations
@@ -18,10 +22,12 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from pathlib import Path
 from typing import Any
 
 from learner.construction import DEFAULT_FLOOR_RATIO
+from learner.errors import LearnerError
 from learner.io.demo_files import read_demo_sets, read_demonstration
 from learner.motion_vars import DEFAULT_RELEVANCE
 from learner.recognition import Recognizer, Score
@@ -51,9 +57,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--floor-ratio",
         type=float,
-        default=DEFAULT_FLOOR_RATIO,
+        default=None,
         metavar="F",
-        help="smallest tube standard deviation as a fraction of the scene scale",
+        help="smallest tube standard deviation as a fraction of the scene scale (default: "
+        "chosen by cross-validation on the training sets, one floor for every label)",
     )
     parser.add_argument(
         "--no-split", action="store_true", help="one tube per label (no pattern split)"
@@ -77,6 +84,12 @@ def run(args: argparse.Namespace) -> int:
     Raises:
         DemonstrationError: the training sets or a test file cannot be read.
     """
+    if args.floor_ratio is not None and not (
+        math.isfinite(args.floor_ratio) and args.floor_ratio > 0.0
+    ):
+        raise LearnerError(
+            f"--floor-ratio {args.floor_ratio!r}: expected a positive fraction of the scene scale"
+        )
     train = read_demo_sets(args.train)
     tests = [read_demonstration(p) for p in args.demo]
     recognizer = Recognizer(
@@ -86,6 +99,19 @@ def run(args: argparse.Namespace) -> int:
         split=not args.no_split,
         pin_start=not args.free_start,
         floor_ratio=args.floor_ratio,
+    )
+    if args.floor_ratio is not None:
+        how = "given by --floor-ratio"
+        floor = float(args.floor_ratio)
+    elif recognizer.chosen_floor is not None:
+        how = "chosen by cross-validation on the training sets"
+        floor = recognizer.chosen_floor
+    else:
+        how = "the default: no label has enough demonstrations to cross-validate"
+        floor = DEFAULT_FLOOR_RATIO
+    print(
+        f"pft recognize: covariance floor {floor:.6g} of the scene scale ({how})",
+        file=sys.stderr,
     )
     for path, demo in zip(args.demo, tests, strict=True):
         ranked = recognizer.scores(demo)
