@@ -12,10 +12,11 @@ import pytest
 import robot_models
 from executor.state import Status
 from pft import codec
+from pft.bus import Keys
 from pft.cli import main
 from pft.commands.demo import _timeout
 from pft.commands.status import alive_text, status_line
-from pft.services.executor import PauseError, decode_pause, encode_pause, pause_key
+from pft.services.executor import PauseError, decode_pause, encode_pause
 from pft.view import robot_mesh, tube_mesh
 from pft.view.app import default_push_force, limit_margin, status_lines
 from pft.view.feed import Snapshot
@@ -186,7 +187,7 @@ def test_panel_lines_and_limit_margin():
 def test_pause_payload_round_trip_and_its_mistakes():
     assert decode_pause(encode_pause(True)) is True
     assert decode_pause(encode_pause(False)) is False
-    assert pause_key("arm_a") == "pft/arm_a/pause"
+    assert Keys("arm_a").pause == "pft/arm_a/pause"
     for payload, named in [
         (b"{", "invalid JSON"),
         (b'{"schema": "pft.pause/2", "paused": true}', "schema"),

@@ -19,7 +19,7 @@ key                    from -> to                   payload
 ``pft/<robot>/tube``         learner -> executor     tube JSON ``pft.tube/1`` (also a queryable)
 ``pft/<robot>/environment``  perception -> learner   environment JSON
 ``pft/<robot>/state``        robot -> executor       binary ``pft.state/1`` (pft.codec)
-``pft/<robot>/command``      executor -> robot       binary ``pft.command/1`` (pft.codec)
+``pft/<robot>/command``      executor -> robot       binary ``pft.command/2`` (pft.codec)
 ``pft/<robot>/status``       executor -> anyone      JSON ``pft.status/1`` (pft.codec)
 ``pft/<robot>/disturb``      harness -> plant        push JSON (pft.sim.disturbance)
 ``pft/<robot>/sim``          simulator -> anyone     facts JSON ``pft.sim/1`` (also a queryable)

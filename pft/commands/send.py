@@ -147,9 +147,9 @@ def message(args: argparse.Namespace, name: str) -> tuple[str, str, bytes, str |
         return "environment", keys.environment, environment_to_json(env), "application/json"
     if args.what == "push":
         return "disturb", keys.disturb, _push_payload(args), "application/json"
-    from pft.services.executor import encode_pause, pause_key
+    from pft.services.executor import encode_pause
 
-    return "pause", pause_key(name), encode_pause(args.what == "pause"), "application/json"
+    return "pause", bus.Keys(name).pause, encode_pause(args.what == "pause"), "application/json"
 
 
 def _matching(publisher: object) -> bool:

@@ -125,7 +125,7 @@ class BusRecorder:
             self.recorder.put(self.tracks[ODOM], data)
 
     def command(self, payload: bytes) -> None:
-        """A ``pft.command/1`` payload: ``/joint_trajectory`` and ``/gripper``."""
+        """A ``pft.command/2`` payload: ``/joint_trajectory`` and ``/gripper``."""
         if self.robot is None:
             return
         data = bytes(payload)

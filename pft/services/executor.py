@@ -192,11 +192,6 @@ class PauseError(PftError):
     """A pause payload is malformed."""
 
 
-def pause_key(robot: str) -> str:
-    """The key ``pft/<robot>/pause`` of robot ``robot`` (its name, the key chunk)."""
-    return f"{bus.PREFIX}/{bus.Keys(robot).robot}/pause"
-
-
 def encode_pause(paused: bool) -> bytes:
     """The pause payload: ``{"schema": "pft.pause/1", "paused": <paused>}`` as UTF-8 JSON."""
     return json.dumps({"schema": PAUSE_SCHEMA, "paused": bool(paused)}).encode()
@@ -668,7 +663,7 @@ class DaemonCore:
             paused = decode_pause(payload)
         except PauseError as exc:
             self.counts["pauses_rejected"] = self.counts.get("pauses_rejected", 0) + 1
-            self.rejections.rejected(pause_key(self.name), f"pause rejected: {exc}")
+            self.rejections.rejected(bus.Keys(self.name).pause, f"pause rejected: {exc}")
             return
         if paused == self.paused:
             return
@@ -1032,7 +1027,7 @@ def run_daemon(
     pause_slot = Slot(wake)
     source = TubeSource(options, keys.tube, settings.tube_query_timeout, recording is not None)
     with bus.open_session(options) as session:
-        subs = [session.declare_subscriber(pause_key(core.name), pause_slot.on_sample)]
+        subs = [session.declare_subscriber(bus.Keys(core.name).pause, pause_slot.on_sample)]
         ros = None
         if settings.ros2 is None:
             subs.append(session.declare_subscriber(keys.state, state_slot.on_sample))

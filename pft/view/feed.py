@@ -31,7 +31,7 @@ import zenoh
 from executor.state import RobotState
 from pft import bus, codec
 from pft.errors import PftError
-from pft.services.executor import encode_pause, pause_key
+from pft.services.executor import encode_pause
 from pft.sim import disturbance
 
 log = logging.getLogger("pft.view")
@@ -113,7 +113,7 @@ class Feed:
         self._pubs = {
             "environment": session.declare_publisher(k.environment),
             "disturb": session.declare_publisher(k.disturb),
-            "pause": session.declare_publisher(pause_key(robot)),
+            "pause": session.declare_publisher(bus.Keys(robot).pause),
             "tube": session.declare_publisher(k.tube, encoding=zenoh.Encoding(TUBE_ENCODING)),
         }
         if query:
