@@ -1,17 +1,23 @@
 """The learner as a service on the bus (``pft learner``).
 
 At start the service reads the demonstration sets of ``DEMOS/`` and identifies the motion
-variables of each (Algorithm 2), once, with a progress bar. Then, for the robot's current
-environment, it makes the tube of the chosen motion (Algorithm 3) and puts it on
+variables of each (Algorithm 2) and the frame of every segment
+(:func:`learner.frame_choice.choose_frames`), once, with a progress bar. Then, for the
+robot's current environment, it makes the tube of the chosen motion (Algorithm 3) and puts it on
 ``pft/<robot>/tube``. After that it serves:
 
 - ``pft/<robot>/environment`` (subscriber): a new environment replaces the current one; the
-  tube is re-adapted and re-published. Only the newest environment is kept while a tube is
+  tube is re-adapted and re-published. The message may carry via-points (its ``"via"``
+  member, :mod:`learner.io.environment_request`): the tube is then conditioned on them
+  (:mod:`learner.conditioning`). A malformed ``"via"``, or a via-point outside the
+  demonstrations' support at its phase, rejects the message with the reason (logged); the
+  current tube stays and the service goes on. Only the newest environment is kept while a tube is
   being made, so a burst of scene updates costs one adaptation, not one per message.
 - ``pft/<robot>/tube`` (queryable): a ``get`` on the key answers the current tube. The query's
   payload, when present, is an environment: the answer is then the tube for that environment
-  (the current one is not changed). Parameter ``label=NAME`` picks another motion label of the
-  demonstration sets. Errors (no tube yet, unknown label, bad environment) are error replies.
+  (the current one is not changed); its ``"via"`` conditions that tube. Parameter
+  ``label=NAME`` picks another motion label of the demonstration sets. Errors (no tube yet,
+  unknown label, bad environment or via-points) are error replies.
   An answer that costs a tube computation (a payload, or another label) is served at most
   ``queries_per_environment`` times per environment (:data:`QUERIES_PER_ENVIRONMENT`); the
   next ones get an error reply until a new environment arrives. Answers of the current tube
@@ -48,9 +54,12 @@ from typing import Any, Final
 
 import zenoh
 
+from learner.conditioning import ViaPoint
 from learner.demonstration import Demonstration, Environment
 from learner.errors import DemonstrationError, LearnerError, UnknownLabel
-from learner.io.environment_file import environment_from_json, read_environment
+from learner.frames import SegmentFrame
+from learner.io.environment_file import read_environment
+from learner.io.environment_request import request_from_json
 from learner.io.tube_file import tube_to_json
 from learner.motion_vars import MotionVariable
 from learner.tube import Tube
@@ -112,6 +121,9 @@ class MotionModels:
             :func:`learner.motion_vars.identify_motion_variables` returns them.
         scales: label -> scene scale L of the set [data units]
             (:func:`learner.motion_vars.scene_scale`).
+        frames: label -> the frame of every segment
+            (:func:`learner.frame_choice.choose_frames`); a label not in it: the paper's
+            ``keys`` on every segment.
     """
 
     def __init__(
@@ -119,10 +131,12 @@ class MotionModels:
         sets: Mapping[str, Sequence[Demonstration]],
         variables: Mapping[str, Sequence[MotionVariable]],
         scales: Mapping[str, float],
+        frames: Mapping[str, Sequence[SegmentFrame]] | None = None,
     ) -> None:
         self.sets = {k: list(v) for k, v in sets.items()}
         self.variables = {k: list(v) for k, v in variables.items()}
         self.scales = dict(scales)
+        self.frames = {k: list(v) for k, v in (frames or {}).items()}
 
     @property
     def labels(self) -> list[str]:
@@ -131,7 +145,7 @@ class MotionModels:
 
     @classmethod
     def learn(cls, demos: Path, progress: bool = True, label: str | None = None) -> MotionModels:
-        """Read ``demos`` and identify the motion variables of every set.
+        """Read ``demos``; identify the motion variables and segment frames of every set.
 
         A demonstration that looks cut short
         (:func:`learner.io.demo_files.truncation_warnings`) is logged as a warning. With
@@ -145,6 +159,7 @@ class MotionModels:
         """
         from tqdm import tqdm
 
+        from learner.frame_choice import choose_frames
         from learner.io.demo_files import read_demo_sets, truncation_warnings
         from learner.motion_vars import identify_motion_variables, scene_scale
 
@@ -155,6 +170,7 @@ class MotionModels:
         skipped: dict[str, LearnerError] = dict(unread)
         variables = {}
         scales = {}
+        frames = {}
         bar = tqdm(
             sets.items(),
             desc="learning motion variables",
@@ -169,6 +185,8 @@ class MotionModels:
             try:
                 scales[name] = scene_scale(demo_list)
                 variables[name] = identify_motion_variables(demo_list, scale=scales[name])
+                if len(demo_list) >= 2:
+                    frames[name] = choose_frames(demo_list, variables[name], scale=scales[name])
             except LearnerError as error:
                 if label is None or name == label:
                     raise
@@ -177,22 +195,51 @@ class MotionModels:
             log.warning("set %s left out (not the one served, %s): %s", name, label, problem)
             sets.pop(name, None)
             scales.pop(name, None)
-        return cls(sets, variables, scales)
+            frames.pop(name, None)
+        return cls(sets, variables, scales, frames)
 
-    def tube(self, label: str, env: Environment) -> Tube:
-        """The tube of ``label`` for ``env`` (Algorithm 3).
+    def tube(
+        self,
+        label: str,
+        env: Environment,
+        via: Sequence[ViaPoint] = (),
+        source: str = "via",
+    ) -> Tube:
+        """The tube of ``label`` for ``env``, conditioned on ``via`` when given.
+
+        Algorithm 3 in the label's segment frames, then
+        :func:`learner.conditioning.condition_build`.
+
+        Args:
+            label: the motion label.
+            env: the new environment.
+            via: via-points the tube must pass (empty: none).
+            source: names the via-points in messages (``<source>[i]``).
 
         Raises:
             UnknownLabel: ``label`` is not a demonstration set.
-            TubeConstructionError: the tube cannot be made for ``env``.
+            TubeConstructionError: the tube cannot be made for ``env``, or a via-point is
+                outside the demonstrations' support
+                (:func:`learner.conditioning.check_support`) or contradicts another.
         """
-        from learner.construction import make_pft
+        from learner.conditioning import check_support, condition_build
+        from learner.construction import build_pft
 
         if label not in self.sets:
             raise UnknownLabel(label, self.labels, what="motion label")
-        return make_pft(
-            self.sets[label], env, self.variables[label], scale=self.scales[label], label=label
+        build = build_pft(
+            self.sets[label],
+            env,
+            self.variables[label],
+            scale=self.scales[label],
+            label=label,
+            frames=self.frames.get(label),
         )
+        if not via:
+            return build.tube
+        names = [f"{source}[{i}]" for i in range(len(via))]
+        check_support(build.tube, via, names)
+        return condition_build(build, via).tube
 
 
 class _Inbox:
@@ -266,26 +313,27 @@ class LearnerService:
         self.rejections = bus.RejectionLog(log)
         """The log lines of rejected environments and failed queries, limited per key."""
 
-    def adapt(self, env: Environment) -> bytes:
-        """Make the tube for ``env``, make it current, and return its payload.
+    def adapt(self, env: Environment, via: Sequence[ViaPoint] = (), source: str = "via") -> bytes:
+        """Make the tube for ``env`` (conditioned on ``via``), make it current; its payload.
 
         Raises:
             LearnerError: the tube cannot be made (the current tube is kept).
         """
         t0 = time.perf_counter()
-        tube = self.models.tube(self.label, env)
+        tube = self.models.tube(self.label, env, via, source)
         data = tube_to_json(tube)
         bus.check_payload_size("tube", len(data))
         self.environment, self.tube, self.tube_bytes = env, tube, data
         self.adaptations += 1
         self.computed_answers = 0
         log.info(
-            "tube %s for %s: %d steps of %.3f s, %d bytes, made in %.2f s",
+            "tube %s for %s: %d steps of %.3f s, %d bytes, %d via-points, made in %.2f s",
             tube.id(),
             self.label,
             tube.n_steps,
             tube.dt,
             len(data),
+            len(via),
             time.perf_counter() - t0,
         )
         return data
@@ -294,8 +342,8 @@ class LearnerService:
         """Adapt to an environment payload; returns the new tube payload, or None on error."""
         try:
             bus.check_payload_size("environment", len(payload))
-            env = environment_from_json(payload, self.keys.environment)
-            return self.adapt(env)
+            request = request_from_json(payload, self.keys.environment)
+            return self.adapt(request.environment, request.via, f"{self.keys.environment}: via")
         except (LearnerError, PftError) as exc:
             self.last_error = str(exc)
             reason = f"environment rejected, the current tube stays: {exc}"
@@ -331,8 +379,10 @@ class LearnerService:
                 raise ServiceError("no environment yet to make a tube for")
             return tube_to_json(self.models.tube(wanted, self.environment))
         bus.check_payload_size("environment", len(payload))
-        env = environment_from_json(payload, "query payload")
-        return tube_to_json(self.models.tube(wanted, env))
+        request = request_from_json(payload, "query payload")
+        return tube_to_json(
+            self.models.tube(wanted, request.environment, request.via, "query payload: via")
+        )
 
 
 def _serve_query(service: LearnerService, key: str, query: zenoh.Query) -> None:
