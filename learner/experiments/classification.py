@@ -52,9 +52,11 @@ __all__ = [
     "best_label",
     "classify_tests",
     "format_classification",
+    "format_seeds",
     "run_classification",
     "run_encircle",
     "run_loops",
+    "run_seeds",
     "run_table1",
     "split_train_test",
 ]
@@ -563,3 +565,111 @@ def format_classification(result: ClassificationResult) -> str:
         extra = f", {int(conf.rejected.sum())} unexplained" if conf.rejected.sum() else ""
         lines.append(f"{tag}: {n_ok}/{conf.n_tests} correct = {100 * conf.accuracy:.1f} %{extra}")
     return "\n".join(lines)
+
+
+def run_seeds(
+    experiment: str,
+    seeds: Sequence[int],
+    *,
+    n_train: int = 30,
+    n_test: int = 20,
+    out_dir: Path | str | None = None,
+    workers: int = 1,
+    progress: bool = False,
+) -> list[ClassificationResult]:
+    """One classification experiment over several seeds (demonstrations and split each).
+
+    Args:
+        experiment: one of :data:`EXPERIMENTS`.
+        seeds: the seeds, at least one, no repeats.
+        n_train: training demonstrations per motion.
+        n_test: test demonstrations per motion.
+        out_dir: folder for every seed's files (``seed<s>/``) and ``<experiment>_seeds.json``,
+            or None.
+        workers: processes (see :func:`classify_tests`).
+        progress: show progress on stderr.
+
+    Returns:
+        The result of every seed, in the order of ``seeds``.
+
+    Raises:
+        ExperimentError: an unknown experiment, no seeds or a repeated one.
+    """
+    motions = {"table1": sim2d.TABLE1_MOTIONS, "encircle": ENCIRCLE_MOTIONS,
+               "loops": LOOP_MOTIONS}  # fmt: skip
+    if experiment not in motions:
+        raise ExperimentError(f"unknown experiment {experiment!r}; one of {', '.join(EXPERIMENTS)}")
+    if not seeds or len(set(seeds)) != len(seeds):
+        raise ExperimentError(f"seeds: expected one or more different seeds, got {list(seeds)}")
+    results = []
+    for seed in seeds:
+        sub = None if out_dir is None else Path(out_dir) / f"seed{seed}"
+        result = run_classification(
+            experiment, motions[experiment], seed=seed, n_train=n_train, n_test=n_test,
+            out_dir=sub, workers=workers, progress=progress,
+        )  # fmt: skip
+        results.append(result)
+    if out_dir is not None:
+        path = Path(out_dir) / f"{experiment}_seeds.json"
+        obj = {
+            "experiment": experiment,
+            "seeds": list(seeds),
+            "pft": _pooled(results, "pft").to_obj(),
+            "gmm": _pooled(results, "gmm").to_obj(),
+            "runs": [
+                {"seed": r.seed, "pft": r.pft.to_obj(), "gmm": r.gmm.to_obj(),
+                 "seconds": r.seconds, "files": r.files}
+                for r in results
+            ],
+        }  # fmt: skip
+        write_json(path, obj)
+        results[-1] = dataclasses.replace(results[-1], files=[*results[-1].files, str(path)])
+    return results
+
+
+def _pooled(results: Sequence[ClassificationResult], which: str) -> Confusion:
+    """The confusion matrices of several runs added up."""
+    confs = [getattr(r, which) for r in results]
+    return Confusion(
+        confs[0].labels,
+        np.sum([c.counts for c in confs], axis=0).astype(np.int64),
+        np.sum([c.rejected for c in confs], axis=0).astype(np.int64),
+    )
+
+
+def format_seeds(results: Sequence[ClassificationResult]) -> str:
+    """Several seeds of one experiment, PFT and the GMM baseline side by side.
+
+    The confusion matrices added up over the seeds (the layout of
+    :func:`format_classification`), then one row per seed.
+    """
+    first = results[0]
+    pooled = dataclasses.replace(
+        first, pft=_pooled(results, "pft"), gmm=_pooled(results, "gmm"),
+        cases=[c for r in results for c in r.cases],
+    )  # fmt: skip
+    seeds = ", ".join(str(r.seed) for r in results)
+    table = format_classification(pooled).splitlines()
+    table[0] = (
+        f"{first.experiment}: seeds {seeds}, {first.n_train} training and {first.n_test} test "
+        "demonstrations per motion and seed (counts added over the seeds)"
+    )
+    rows = [
+        "",
+        f"{'seed':>6} | {'PFT correct':>12} {'PFT %':>7} | {'GMM correct':>12} {'GMM %':>7}",
+        "-" * 53,
+    ]
+    for r in results:
+        n = r.pft.n_tests
+        p_ok, g_ok = int(np.trace(r.pft.counts)), int(np.trace(r.gmm.counts))
+        rows.append(
+            f"{r.seed:>6} | {f'{p_ok}/{n}':>12} {100 * r.pft.accuracy:>7.1f} | "
+            f"{f'{g_ok}/{r.gmm.n_tests}':>12} {100 * r.gmm.accuracy:>7.1f}"
+        )
+    p_acc = [100 * r.pft.accuracy for r in results]
+    g_acc = [100 * r.gmm.accuracy for r in results]
+    rows.append(
+        f"PFT per seed {min(p_acc):.1f}-{max(p_acc):.1f} %, GMM per seed "
+        f"{min(g_acc):.1f}-{max(g_acc):.1f} %"
+    )
+    return "\n".join(table + rows)
