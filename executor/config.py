@@ -71,7 +71,11 @@ class ExecutorConfig:
             tube's radius in its narrowest direction (0 turns that off), and a joint moving
             at v travels about ``v * servo_lag`` beyond its braking distance before it stops
             (the stopping points of :class:`executor.objectives.BrakingObjective` and of the
-            clock, :mod:`executor.clock`).
+            clock, :mod:`executor.clock`); the joint-limit rows keep each joint's rest point
+            ``q + servo_lag * v`` (measured position and velocity) inside its limits, where a
+            servo with this first-order lag comes to rest
+            (:class:`executor.constraints.JointLimitConstraint`). Set it to the robot's own
+            servos' time constant; 0.05 s matches the simulator (``pft sim``).
         approach_speed: cruise speed of the straight approach to the tube's first node [m/s].
         approach_accel: acceleration of the straight approach [m/s^2].
         approach_tolerance: the approach ends when the tool's Mahalanobis distance to the first

@@ -91,6 +91,7 @@ class Executor:
             self._posture = robot.configuration(cfg.posture)
         self._anchors: FloatArray | None = None  # the stance frames at the first tick
         self._v_cmd: FloatArray | None = None  # the velocity targets last sent
+        self._v_joints: FloatArray | None = None  # the joint velocities measured this tick
         self._hold: FloatArray | None = None  # where braking holds the joints at rest
         self._mode: Mode = "idle"
         self._last_error: str | None = None
@@ -204,6 +205,7 @@ class Executor:
         if self._v_cmd is None:
             self._v_cmd = np.clip(v0[s.joint_v], -s.v_max, s.v_max)
         v_ref = self._v_cmd
+        self._v_joints = v0[s.joint_v]
         # 2. kinematics, once
         obs = self.mpc.observe(q0, check=False)  # checked by check_state
         self._ff.observe(self.mpc.tool_jacobian()[:, s.tool_v])
@@ -401,6 +403,7 @@ class Executor:
             stance_velocity=stance_v,
             w_posture=w_post,
             v_track=self._ff.velocities(means),
+            v_joints=self._v_joints,
         )
 
     def _report(

@@ -140,6 +140,9 @@ class HorizonProblem:
             means over each interval [rad/s], shape (N, n_tool): the velocity term of
             :class:`executor.objectives.SmoothnessObjective` penalises the deviation from
             them. None: from zero (the joints' own speed is penalised).
+        v_joints: measured joint velocities [rad/s], shape (n_joints,): with the servos' lag
+            they give the joints' rest points the joint-limit rows keep inside
+            (:class:`executor.constraints.JointLimitConstraint`). None: ``v_ref``.
     """
 
     q0: FloatArray
@@ -154,6 +157,7 @@ class HorizonProblem:
     w_posture: float
     track_scale: float = 1.0
     v_track: FloatArray | None = None
+    v_joints: FloatArray | None = None
     _chol_inv: FloatArray | None = None
 
     def precision_factors(self) -> FloatArray:

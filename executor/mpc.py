@@ -109,7 +109,7 @@ class TubeMPC:
             self.layout, config.tube_faces, config.radius, config.tube_margin
         )
         self.constraint_terms: list[ConstraintTerm] = [
-            JointLimitConstraint(s, self.layout),
+            JointLimitConstraint(s, self.layout, config.servo_lag),
             StanceConstraint(s, self.layout),
             self.tube,
         ]

@@ -282,7 +282,7 @@ class ReferenceProgram:
         self.structure = s = RobotStructure.from_robot(robot)
         self.layout = lay = Layout(config.horizon, config.dt, s.n_tool, s.n_base, s.n_other)
         self.kin = CasadiKinematics(robot.model)
-        self.limits = JointLimitConstraint(s, lay)
+        self.limits = JointLimitConstraint(s, lay, config.servo_lag)
         self._lq_terms = [
             SmoothnessObjective(s, lay, config.w_acc, config.w_vel, config.w_base_vel),
             PostureObjective(s, lay, config.w_base),
@@ -423,7 +423,9 @@ class ReferenceProgram:
         lay = self.layout
         lbx = np.full(lay.n, -np.inf)
         lbx[lay.slack] = 0.0
-        lo, hi = self.limits.bounds(problem.q0[self.structure.joint_q], problem.v_ref)
+        lo, hi = self.limits.bounds(
+            problem.q0[self.structure.joint_q], problem.v_ref, problem.v_joints
+        )
         lo = np.where(lo <= -OSQP_INFINITY, -np.inf, lo)
         hi = np.where(hi >= OSQP_INFINITY, np.inf, hi)
         tube_hi = np.zeros(self._n_tube) if problem.tube_active else np.full(self._n_tube, np.inf)

@@ -195,3 +195,70 @@ def test_braking_command() -> None:
     q, v = braking_command(s, np.array([0.01, 0.5]), np.zeros(2), 0.1, hold=np.array([0.0, 0.4]))
     np.testing.assert_allclose(q, [0.0, 0.4])
     np.testing.assert_allclose(v, 0.0)
+
+
+def test_rest_point_moves_the_position_bounds() -> None:
+    """The rows keep ``q0 + servo_lag * v0 + dq`` inside: the measured velocity shifts them."""
+    s, lay = _structure(), _layout()
+    n = lay.horizon
+    lagged = JointLimitConstraint(s, lay, servo_lag=0.05)
+    q0, v_ref = np.array([0.95, 0.95]), np.array([0.4, 0.4])
+    # measured 0.4 rad/s: rest point 0.95 + 0.02, 3 cm left to the upper limit
+    _, hi = lagged.bounds(q0, v_ref, np.array([0.4, 0.4]))
+    assert hi[n - 1] == pytest.approx(0.03)
+    assert hi[3 * n] == pytest.approx(0.03)
+    # no measured velocity: the command's stands in; a joint measured at rest: no shift
+    _, hi_ref = lagged.bounds(q0, v_ref)
+    np.testing.assert_allclose(hi_ref, hi)
+    _, hi_rest = lagged.bounds(q0, v_ref, np.zeros(2))
+    assert hi_rest[n - 1] == pytest.approx(0.05)
+    # moving away from the lower limit loosens it; measured speeds are clipped to v_max
+    lo, _ = lagged.bounds(np.array([-0.95, -0.95]), np.zeros(2), np.array([2.0, 2.0]))
+    assert lo[3 * n] == pytest.approx(-0.05 - 0.05 * 0.5)
+    # the other joint: q_max - rest = 0.03 over N dt + c = 0.525 s
+    _, hi_o = lagged.bounds(q0, np.array([0.1, 0.1]), np.array([0.4, 0.4]))
+    assert hi_o[-1] == pytest.approx(0.03 / 0.525)
+
+
+def _lagged_run(servo_lag: float, tau: float, ticks: int = 60) -> tuple[float, float]:
+    """Close the loop through a first-order velocity lag ``tau``; the worst excess of each joint.
+
+    The posture pulls both joints (tool chain and other) up through their limit of 1 rad;
+    every tick the QP is solved from the measured position and velocity, and the servo's
+    velocity u follows the commanded v with ``du/dt = (v - u) / tau``, integrated exactly.
+    """
+    s = _structure()
+    lay = Layout(horizon=6, dt=0.02, n_tool=1, n_base=0, n_other=1)
+    qp = QP(
+        lay.n,
+        [JointLimitConstraint(s, lay, servo_lag)],
+        [SmoothnessObjective(s, lay, 1e-4, 1e-4, 0.0), PostureObjective(s, lay, 0.0)],
+        {"eps_abs": 1e-10, "eps_rel": 1e-10, "max_iter": 100000, "polishing": True},
+    )
+    q, u = np.array([0.6, 0.6]), np.zeros(2)
+    v_cmd = np.zeros(2)
+    worst = np.full(2, -np.inf)
+    h = lay.dt / 100
+    decay = np.exp(-h / tau)
+    for _ in range(ticks):
+        problem = _problem(s, lay, q, v_cmd, target=3.0)
+        problem.v_joints = u.copy()
+        sol = qp.solve(problem, _lin(lay))
+        assert sol.found, sol.status
+        v_cmd = np.array([lay.tool_block(sol.x)[0, 0] / lay.dt, sol.x[lay.omega][0]])
+        v_cmd = np.clip(v_cmd, -s.v_max, s.v_max)
+        for _ in range(100):
+            u_new = v_cmd + (u - v_cmd) * decay
+            q = q + v_cmd * h + (u - v_cmd) * tau * (1.0 - decay)
+            u = u_new
+            worst = np.maximum(worst, q - s.q_max)
+    return float(worst[0]), float(worst[1])
+
+
+def test_a_lagging_servo_stays_inside_with_the_lag_modelled() -> None:
+    """Driven to its limit at speed, a joint behind a 50 ms lag passes it unless the rows
+    model the lag; with ``servo_lag`` equal to the lag it never does (the rest point's bound)."""
+    tool_out, other_out = _lagged_run(servo_lag=0.0, tau=0.05)
+    assert max(tool_out, other_out) > 1e-3  # the lag carries it past: the failure modelled
+    tool_in, other_in = _lagged_run(servo_lag=0.05, tau=0.05)
+    assert tool_in <= 1e-9 and other_in <= 1e-9

@@ -2,15 +2,20 @@
 
 Rows, for every tool-chain joint j and node k = 1..N (``dq_0 = 0``, ``v_0 = v_ref``)::
 
-    position      q_min - q0        <= dq_k                                <= q_max - q0
+    position      q_min - z0        <= dq_k                                <= q_max - z0
     velocity      -v_max            <= (dq_k - dq_{k-1}) / dt              <= v_max
     acceleration  -a_max            <= (v_k - v_{k-1}) / dt                <= a_max
-    braking       q_min - q0        <= dq_N + c (dq_N - dq_{N-1}) / dt     <= q_max - q0
+    braking       q_min - z0        <= dq_N + c (dq_N - dq_{N-1}) / dt     <= q_max - z0
 
 with ``c = v_max / (2 a_max)`` (meeting the braking row, the joint can brake to rest before its
-limit after the horizon). For an other joint (constant velocity ``omega`` over the horizon)
-all of these reduce to one interval on ``omega``: ``|omega| <= v_max``,
-``|omega - v_ref| <= a_max dt`` and ``q_min <= q0 + (N dt + c) omega <= q_max``.
+limit after the horizon) and ``z0 = q0 + servo_lag * v0`` the servo's *rest point*: where the
+joint, measured at ``q0`` moving at ``v0``, comes to rest behind a velocity servo with a
+first-order lag ``servo_lag`` [s]. The lag's rest point moves exactly as the commanded
+displacement does (``d/dt (q + lag v) = v_command``), and the joint never passes the largest
+rest point of its path, so keeping ``z0 + dq_k`` inside keeps the lagging joint inside
+(``docs/mpc.md``, joint limits). For an other joint (constant velocity ``omega`` over the
+horizon) all of these reduce to one interval on ``omega``: ``|omega| <= v_max``,
+``|omega - v_ref| <= a_max dt`` and ``q_min <= z0 + (N dt + c) omega <= q_max``.
 
 Each position-type bound is widened, only when needed, to contain the value of the joints'
 *braking profile* (:func:`braking_profile`: decelerate from ``v_ref`` at ``a_max`` to rest),
@@ -57,13 +62,17 @@ class JointLimitConstraint(ConstraintTerm):
     Args:
         structure: the robot's structure (limits, tool chain, other joints).
         layout: the decision vector's layout.
+        servo_lag: the servos' first-order lag behind their velocity commands [s], >= 0
+            (``ExecutorConfig.servo_lag``); 0 treats the joints as following their commands
+            exactly.
     """
 
     name = "joint_limits"
 
-    def __init__(self, structure: RobotStructure, layout: Layout) -> None:
+    def __init__(self, structure: RobotStructure, layout: Layout, servo_lag: float = 0.0) -> None:
         self.structure = structure
         self.layout = layout
+        self.servo_lag = float(servo_lag)
         n_t, n_o, horizon, dt = layout.n_tool, layout.n_other, layout.horizon, layout.dt
         rows: list[int] = []
         cols: list[int] = []
@@ -125,21 +134,28 @@ class JointLimitConstraint(ConstraintTerm):
         self._vmax_o = structure.v_max[o]
         self._t_brake_o = horizon * dt + self._c_other
 
-    def bounds(self, q_joints: FloatArray, v_ref: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Lower and upper bounds of the rows for joint positions and reference velocities.
+    def bounds(
+        self, q_joints: FloatArray, v_ref: FloatArray, v_joints: FloatArray | None = None
+    ) -> tuple[FloatArray, FloatArray]:
+        """Lower and upper bounds of the rows for the measured joint state and ``v_ref``.
 
         Args:
             q_joints: measured joint positions [rad], shape (n_joints,).
-            v_ref: velocities the horizon starts from [rad/s], shape (n_joints,); clipped to
-                the velocity limits here.
+            v_ref: velocities the horizon starts from (the last command's) [rad/s], shape
+                (n_joints,); clipped to the velocity limits here.
+            v_joints: measured joint velocities [rad/s], shape (n_joints,), clipped to the
+                velocity limits; the rest point is ``q_joints + servo_lag * v_joints``.
+                None: ``v_ref`` stands in for them.
 
         Returns:
             ``(l, u)``, each shape (n_rows,).
         """
         s, dt = self.structure, self.layout.dt
         v_ref = np.minimum(np.maximum(v_ref, -s.v_max), s.v_max)
-        lo_q = s.q_min - q_joints
-        hi_q = s.q_max - q_joints
+        v_now = v_ref if v_joints is None else np.minimum(np.maximum(v_joints, -s.v_max), s.v_max)
+        rest = q_joints + self.servo_lag * v_now
+        lo_q = s.q_min - rest
+        hi_q = s.q_max - rest
         t = s.tool
         vt, lo_t, hi_t = v_ref[t], lo_q[t], hi_q[t]
         # braking profile of the tool chain (see braking_profile)
@@ -184,7 +200,7 @@ class JointLimitConstraint(ConstraintTerm):
         return lower, upper
 
     def compute(self, problem: HorizonProblem, lin: Linearization) -> Constraint:
-        """Constant rows; bounds from the measured joints and ``problem.v_ref``."""
+        """Constant rows; bounds from the measured joint state and ``problem.v_ref``."""
         q_joints = problem.q0[self.structure.joint_q]
-        lower, upper = self.bounds(q_joints, problem.v_ref)
+        lower, upper = self.bounds(q_joints, problem.v_ref, problem.v_joints)
         return Constraint(self.block(self.values), lower, upper)
