@@ -28,6 +28,11 @@ fixed angle, :data:`DEFAULT_ORIENTATION_THRESHOLD` = 10 degrees.
   interval (the key where contact *starts* is kept). The object in hand is, in each
   demonstration, the object nearest the effector at the sample where contact starts; the
   majority across the demonstrations decides.
+* ``relobj`` against an object *put down* before the key (carried in a contact interval that
+  ended at an earlier key): a new scene gives where an object starts, not where the motion
+  will have put it, so such a relation would send the key back to the object's start (the
+  retreat after placing a box would return above the box's old place). The place it was
+  put is related to what it was put on, which the other candidates of that key see.
 * keys that *coincide* with an earlier key: if ``relmot(i, j)`` is tight with a mean shorter
   than the threshold, key i gets no variable of its own; it then keeps its displacement from
   the previous constrained key when the tube is made. The same holds for orientation with the
@@ -49,7 +54,8 @@ variables).
 
 Objects are taken at the same key time as the effector (``x_obj(alpha_i)``), as in the paper.
 When a tube is made, relative targets use the object's *initial* position in the new scene,
-which is its position at that key unless it was carried earlier.
+which is its position at that key because an object carried earlier is never a key's
+reference (the rule above).
 """
 
 from __future__ import annotations
@@ -424,19 +430,22 @@ def analyze_motion_variables(
     thr_pos = relevance * big_l
     carried = carried_objects(demos, table, contact)
     in_hand: dict[int, str] = {}
+    put_down: dict[int, set[str]] = {}
     for g, r in _contact_intervals(contact):
         obj = carried.get(g)
         if obj is not None:
             for k in range(g + 1, r + 1):
                 in_hand[k] = obj
+            for k in range(r + 1, table.shape[1]):
+                put_down.setdefault(k, set()).add(obj)
 
     candidates: list[Candidate] = []
     chosen: list[MotionVariable] = []
-    pos = _position_candidates(demos, table, in_hand, thr_pos)
+    pos = _position_candidates(demos, table, in_hand, thr_pos, put_down)
     candidates_pos, chosen_pos = _select(pos, thr_pos, table.shape[1])
     candidates += candidates_pos
     chosen += chosen_pos
-    ori = _orientation_candidates(demos, table, in_hand, orientation_threshold)
+    ori = _orientation_candidates(demos, table, in_hand, orientation_threshold, put_down)
     if ori:
         candidates_ori, chosen_ori = _select(ori, orientation_threshold, table.shape[1])
         candidates += candidates_ori
@@ -481,11 +490,26 @@ def identify_motion_variables(
     ).variables
 
 
+def _trivial_relobj(
+    o: str, i: int, in_hand: Mapping[int, str], put_down: Mapping[int, set[str]] | None
+) -> str:
+    """Why ``relobj(o)`` at key ``i`` is trivial, or "" (module docstring)."""
+    if in_hand.get(i) == o:
+        return f"{o!r} is in the hand at key {i} (contact interval)"
+    if put_down is not None and o in put_down.get(i, set()):
+        return (
+            f"{o!r} was carried and put down before key {i}: a new scene gives where it "
+            "starts, not where it was put"
+        )
+    return ""
+
+
 def _position_candidates(
     demos: Sequence[Demonstration],
     table: NDArray[np.intp],
     in_hand: dict[int, str],
     thr: float,
+    put_down: Mapping[int, set[str]] | None = None,
 ) -> list[_Raw]:
     k_count = table.shape[1]
     eff = np.stack([d.effector[table[k]] for k, d in enumerate(demos)])  # (D, K, d)
@@ -497,9 +521,7 @@ def _position_candidates(
         out.append(_Raw(MotionVariable("abs", "position", i, None, None, m, c), "", 1))
         for o in objects:
             m, c = _fit_vector(eff[:, i] - obj[o][:, i])
-            trivial = (
-                f"{o!r} is in the hand at key {i} (contact interval)" if in_hand.get(i) == o else ""
-            )
+            trivial = _trivial_relobj(o, i, in_hand, put_down)
             _, c_obj = _fit_vector(obj[o][:, i])
             moving = _spread(c_obj) >= thr
             var = MotionVariable("relobj", "position", i, None, o, m, c)
@@ -515,6 +537,7 @@ def _orientation_candidates(
     table: NDArray[np.intp],
     in_hand: dict[int, str],
     thr: float,
+    put_down: Mapping[int, set[str]] | None = None,
 ) -> list[_Raw]:
     kinds = {d.orientation_kind(EFFECTOR) for d in demos}
     if len(kinds) != 1 or None in kinds:
@@ -540,9 +563,7 @@ def _orientation_candidates(
             else:
                 m, c = _fit_quat(quat_multiply(quat_conjugate(obj[o][:, i]), eff[:, i]))
                 _, c_obj = _fit_quat(obj[o][:, i])
-            trivial = (
-                f"{o!r} is in the hand at key {i} (contact interval)" if in_hand.get(i) == o else ""
-            )
+            trivial = _trivial_relobj(o, i, in_hand, put_down)
             moving = _spread(c_obj) >= thr
             var = MotionVariable("relobj", "orientation", i, None, o, m, c)
             out.append(_Raw(var, trivial, 0 if moving else 2))
