@@ -184,3 +184,17 @@ def test_recognize_uses_the_cross_validated_floor_unless_given(dirs, capsys):
     assert abs(wide["to_bin"] - scores["to_bin"]) > 0.05
     assert main(["recognize", str(dirs / "train"), "--demo", "x.csv", "--floor-ratio", "0"]) == 2
     assert "--floor-ratio 0.0: expected a positive fraction" in capsys.readouterr().err
+
+
+def test_the_learner_service_models_use_the_same_frames(dirs, tmp_path, capsys):
+    from pft.services.learner import MotionModels
+
+    models = MotionModels.learn(dirs / "loops", progress=False)
+    assert [f.describe() for f in models.frames["loop_cw"]] == ["keys", "object(bin)", "keys"]
+    demo = loops.generate("loop_cw", 1, 54)[0]
+    env = demo.initial_environment()
+    write_environment(tmp_path / "env.json", env)
+    out = tmp_path / "loop.json"
+    argv = ["learn", str(dirs / "loops" / "loop_cw"), "--env", str(tmp_path / "env.json")]
+    assert main([*argv, "-o", str(out)]) == 0
+    np.testing.assert_allclose(models.tube("loop_cw", env).mean, read_tube(out).mean, atol=1e-9)
