@@ -55,7 +55,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Declare the arguments of ``pft learn``."""
     parser.add_argument("demos", type=Path, metavar="DEMOS/<label>", help="a demonstration set")
     parser.add_argument(
-        "--env", type=Path, required=True, metavar="ENV.json", help="the new environment"
+        "--env",
+        type=Path,
+        required=True,
+        metavar="ENV.json",
+        help='the new environment (a "via" member adds via-points; docs/formats.md)',
     )
     parser.add_argument(
         "-o", "--out", type=Path, required=True, metavar="TUBE.json", help="tube file to write"
