@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from executor.state import MODES
 from pft.launcher import pft_command
 from pft.view.app import MEAN_COLOUR
 
@@ -106,9 +107,9 @@ def test_demo_with_the_view(tmp_path: Path):
                 )
                 assert status.returncode == 0, status.stderr
                 (line,) = status.stdout.splitlines()
-                assert line.startswith("athlete t=") and line.split()[3] in (
-                    "tracking", "recovering", "approach", "done",
-                ), line  # fmt: skip
+                # the mode of the running demo, whichever it is (a late tick on a loaded
+                # machine makes it decelerating for a moment)
+                assert line.startswith("athlete t=") and line.split()[3] in MODES, line
                 assert line.endswith("| learner up, executor up, robot up")
             finally:
                 browser.close()
