@@ -4,6 +4,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from demo_run import DemoRun, run_demo
 from processes import annotate
 
 from pft.launcher import LoopbackSystem, Processes
@@ -32,6 +33,12 @@ def procs(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Processes]
     with Processes(tmp_path / "logs") as opened:
         request.node.stash[_PROCESSES] = opened
         yield opened
+
+
+@pytest.fixture(scope="session")
+def demo_run(tmp_path_factory: pytest.TempPathFactory) -> DemoRun:
+    """One ``pft demo --ros2`` run (:mod:`demo_run`), shared by the tests that read it."""
+    return run_demo(tmp_path_factory.mktemp("demo_run") / "demo_out")
 
 
 @pytest.hookimpl(tryfirst=True)

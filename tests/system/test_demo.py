@@ -1,28 +1,18 @@
 """The whole system: `pft demo` runs learner, simulated robot and executor as three processes
-over an embedded Zenoh on loopback, pushes once, and must report success."""
+over an embedded Zenoh on loopback, pushes once, and must report success (the shared run of
+``demo_run``, with ``--ros2``)."""
 
 import json
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import pytest
 
 
 @pytest.mark.slow
-def test_demo_completes_the_task_and_recovers_the_push(tmp_path):
-    out = tmp_path / "demo_out"
-    t0 = time.monotonic()
-    done = subprocess.run(
-        [sys.executable, "-m", "pft", "demo", "--out", str(out), "--no-progress"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    wall = time.monotonic() - t0
-    assert done.returncode == 0, done.stdout + done.stderr
-    assert "result: SUCCESS" in done.stdout
+def test_demo_completes_the_task_and_recovers_the_push(demo_run):
+    out = demo_run.out
+    assert demo_run.returncode == 0, demo_run.stdout
+    assert "result: SUCCESS" in demo_run.stdout
     report = json.loads((out / "report.json").read_text())
     assert report["schema"] == "pft.demo/1" and report["success"] is True
     assert all(report["checks"].values()), report["checks"]
@@ -40,7 +30,7 @@ def test_demo_completes_the_task_and_recovers_the_push(tmp_path):
         assert p["exit_code"] == 0 and p["stop_time_s"] < 2.0
     for name in ("tube_path.png", "mahalanobis.png", "joints.png"):
         assert (out / name).stat().st_size > 10_000
-    assert wall < 60.0
+    assert demo_run.wall < 60.0
     # no process left behind: nothing still runs with the demo's folder on its command line
     left = []
     for cmdline in Path("/proc").glob("[0-9]*/cmdline"):

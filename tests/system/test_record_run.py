@@ -18,17 +18,11 @@ from pft.ros2.messages import TYPESTORE
 
 
 @pytest.fixture(scope="module")
-def demo(tmp_path_factory):
-    out = tmp_path_factory.mktemp("record_run") / "demo_out"
-    done = subprocess.run(
-        [sys.executable, "-m", "pft", "demo", "--out", str(out), "--no-progress"],
-        capture_output=True,
-        text=True,
-        timeout=180,
-    )
+def demo(demo_run):
+    """The shared ``pft demo --ros2`` run (:mod:`demo_run`): its folder and what it printed."""
     # 1: the task did not finish in time (a loaded machine); the recording is what is tested
-    assert done.returncode in (0, 1), done.stdout + done.stderr
-    return out, done.stdout
+    assert demo_run.returncode in (0, 1), demo_run.stdout
+    return demo_run.out, demo_run.stdout
 
 
 @pytest.mark.slow
