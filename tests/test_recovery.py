@@ -1,5 +1,9 @@
 import json
 import math
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -7,7 +11,6 @@ from scipy.stats import chi2
 
 import robot_models
 from pft import recovery as harness
-from pft.cli import main
 from pft.sim.disturbance import ChassisPush, JointImpulse, ToolForce
 from pft.sim.plant import Plant
 from robot_models import RobotFileError, UnknownRobot
@@ -206,57 +209,19 @@ def short_trials(robot):
     return 3 if robot.n_joints <= 12 else 2 if robot.n_joints <= 24 else 1
 
 
-def run_short_harness(robot_arg, tmp_path, capsys):
-    robot = robot_models.load(robot_arg)
-    n = short_trials(robot)
-    out = tmp_path / "recovery.json"
-    args = ["recovery", "--robot", str(robot_arg), "--trials", str(n), "--seed", str(SHORT_SEED)]
-    code = main([*args, "--json", str(out), "--no-progress", "--check"])
-    printed = capsys.readouterr().out
-    assert f"pft recovery: {robot.name}, {n} trials, seed {SHORT_SEED}" in printed
-    report = json.loads(out.read_text())
-    assert report["scene"]["configuration"] == robot.default_configuration
-    trials = report["trials"]
-    assert len(trials) == n
-    for t in trials:
-        assert t["exception"] is None, t
-        assert t["undisturbed_outside"] == 0, t
-        assert t["max_limit_excess"] <= 1e-6, t
-        assert t["max_wheel_drift"] <= 0.005, t
-        assert t["box_placed"], t
-        if t["kind"] is not None:
-            if t["size"] == "large":  # a joint impulse or a tool force, at full strength
-                assert t["reached_target"], t
-            assert t["recovered"] and t["recovery_time"] <= 2.0, t
-    if not robot.stance_frames:
-        assert all(t["kind"] != "chassis_push" for t in trials)
-        assert all(t["max_wheel_drift"] == 0.0 for t in trials)
-    assert report["targets_met"] == dict.fromkeys(report["targets_met"], True)
-    assert code == 0
-    return report
+BAXTER_LOCKED = (
+    "head_pan",
+    *(f"left_{k}" for k in ("s0", "s1", "e0", "e1", "w0", "w1", "w2")),
+    *(f"{s}_gripper_{f}_finger_joint" for s in "lr" for f in "lr"),
+)
 
 
-@pytest.mark.parametrize("robot", robot_models.available())
-def test_a_short_harness_meets_every_target_on_each_shipped_robot(robot, tmp_path, capsys):
-    report = run_short_harness(robot, tmp_path, capsys)
-    kinds = {t["kind"] for t in report["trials"]}
-    if robot_models.load(robot).stance_frames:
-        assert "chassis_push" in kinds  # a floating base is pushed on its chassis too
-
-
-def test_a_robot_file_written_outside_the_project_meets_every_target(tmp_path, capsys):
+def baxter_file(folder):
     """Baxter's right arm (example-robot-data ships it; this project does not), its head,
     left arm and fingers locked, in a robot file of the documented format."""
-    locked = ", ".join(
-        f"{j} = 0.0"
-        for j in (
-            "head_pan",
-            *(f"left_{k}" for k in ("s0", "s1", "e0", "e1", "w0", "w1", "w2")),
-            *(f"{s}_gripper_{f}_finger_joint" for s in "lr" for f in "lr"),
-        )
-    )
-    path = tmp_path / "robots" / "baxter_right.toml"
-    path.parent.mkdir()
+    locked = ", ".join(f"{j} = 0.0" for j in BAXTER_LOCKED)
+    path = folder / "robots" / "baxter_right.toml"
+    path.parent.mkdir(parents=True)
     path.write_text(
         f"""name = "baxter_right"
 urdf = "erd:baxter_description/urdf/baxter.urdf"
@@ -274,8 +239,83 @@ right_w1 = 0.7
 acceleration = 4.0
 """
     )
-    report = run_short_harness(path, tmp_path, capsys)
-    assert report["config"]["robot"] == str(path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def short_runs(tmp_path_factory):
+    """``pft recovery --check`` with the short harness on every shipped robot and on the Baxter
+    file, as processes, two at a time (the suite's longest block, CPU-bound: the two cores
+    halve it): robot argument -> (exit status, what it printed, the JSON report)."""
+    folder = tmp_path_factory.mktemp("short_harness")
+    arguments = [*robot_models.available(), str(baxter_file(folder))]
+    runs = {}
+    pending = list(arguments)
+    running = {}
+    while pending or running:
+        while pending and len(running) < 2:
+            arg = pending.pop(0)
+            n = short_trials(robot_models.load(arg))
+            out = folder / f"{Path(arg).stem}.json"
+            argv = ["recovery", "--robot", arg, "--trials", str(n), "--seed", str(SHORT_SEED)]
+            running[arg] = (
+                subprocess.Popen(
+                    [sys.executable, "-m", "pft", *argv, "--json", str(out), "--no-progress",
+                     "--check"],
+                    stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                ),
+                out,
+            )  # fmt: skip
+        for arg, (proc, out) in list(running.items()):
+            if proc.poll() is not None:
+                printed = proc.stdout.read()
+                report = json.loads(out.read_text()) if out.exists() else None
+                runs[arg] = (proc.returncode, printed, report)
+                del running[arg]
+        time.sleep(0.05)
+    return runs
+
+
+def check_short_harness(robot_arg, runs):
+    code, printed, report = runs[robot_arg]
+    robot = robot_models.load(robot_arg)
+    n = short_trials(robot)
+    assert f"pft recovery: {robot.name}, {n} trials, seed {SHORT_SEED}" in printed, printed
+    assert report is not None, printed
+    assert report["scene"]["configuration"] == robot.default_configuration
+    trials = report["trials"]
+    assert len(trials) == n
+    for t in trials:
+        assert t["exception"] is None, t
+        assert t["undisturbed_outside"] == 0, t
+        assert t["max_limit_excess"] <= 1e-6, t
+        assert t["max_wheel_drift"] <= 0.005, t
+        assert t["box_placed"], t
+        if t["kind"] is not None:
+            if t["size"] == "large":  # a joint impulse or a tool force, at full strength
+                assert t["reached_target"], t
+            assert t["recovered"] and t["recovery_time"] <= 2.0, t
+    if not robot.stance_frames:
+        assert all(t["kind"] != "chassis_push" for t in trials)
+        assert all(t["max_wheel_drift"] == 0.0 for t in trials)
+    assert report["targets_met"] == dict.fromkeys(report["targets_met"], True)
+    assert code == 0, printed
+    return report
+
+
+@pytest.mark.parametrize("robot", robot_models.available())
+def test_a_short_harness_meets_every_target_on_each_shipped_robot(robot, short_runs):
+    report = check_short_harness(robot, short_runs)
+    kinds = {t["kind"] for t in report["trials"]}
+    if robot_models.load(robot).stance_frames:
+        assert "chassis_push" in kinds  # a floating base is pushed on its chassis too
+
+
+def test_a_robot_file_written_outside_the_project_meets_every_target(short_runs):
+    """Baxter's right arm in a robot file of the documented format (:func:`baxter_file`)."""
+    (path,) = [arg for arg in short_runs if arg.endswith(".toml")]
+    report = check_short_harness(path, short_runs)
+    assert report["config"]["robot"] == path
     scene = report["scene"]
     # Baxter's URDF has its origin in the torso: the arm's reach sets the scene
     assert scene["reach"] == pytest.approx(1.2, abs=0.01)
