@@ -8,11 +8,18 @@ are at rest and the tool has come no millimetre closer to the first node for
 ``approach_stall_time``. A stuck planned approach, a stuck straight one that may not plan
 (``approach_planner="never"``, or planned once already), and a planner that finds no path all
 make the tube unreachable. Rationale: ``docs/tube_clock.md`` (approach).
+
+With ``background=True`` (the daemon's choice) the planner is built when the approach is made
+and every plan runs on a worker thread (:class:`PlanJob`; IPOPT runs without Python's
+interpreter lock), so no control tick waits for it: until the plan is there the reference holds
+the tool where it was when planning began, and the plan starts from that tick's configuration.
+Without it (the library's default, deterministic in simulated time) the tick plans.
 """
 
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -96,21 +103,81 @@ class ApproachReference:
     joint_path: FloatArray | None
 
 
+class PlanJob(threading.Thread):
+    """One approach plan computed on a thread of its own.
+
+    Args:
+        planner: the planner (used by this thread only while it runs).
+        q0: the configuration the plan starts from, shape (nq,).
+        mean: the tube's first node [m], shape (3,).
+        covariance: its covariance [m^2], shape (3, 3).
+        anchors: where the stance frames must stay [m], shape (n_stance, 3).
+        posture: the posture the path should end near, shape (nq,), or None.
+        tool: the tool's position when planning began [m], shape (3,): where the reference
+            holds it meanwhile.
+
+    Attributes:
+        result: the plan, or the reason there is none (``"unreachable: ..."``), once done.
+        wanted: False once the approach no longer wants it (a new tube): its result is dropped.
+    """
+
+    def __init__(
+        self,
+        planner: ApproachPlanner,
+        q0: FloatArray,
+        mean: FloatArray,
+        covariance: FloatArray,
+        anchors: FloatArray,
+        posture: FloatArray | None,
+        tool: FloatArray,
+    ) -> None:
+        super().__init__(name="approach-planner", daemon=True)
+        self._planner = planner
+        self._args = (q0.copy(), mean.copy(), covariance.copy(), anchors.copy())
+        self._posture = None if posture is None else posture.copy()
+        self.tool = tool.copy()
+        self.result: ApproachPlan | str | None = None
+        self.wanted = True
+
+    def run(self) -> None:
+        """Plan; keep the plan or the reason in :attr:`result`."""
+        try:
+            self.result = self._planner.plan(*self._args, posture=self._posture)
+        except (PlanningError, ReferenceSolveError) as exc:
+            self.result = f"unreachable: {exc}"
+        except Exception as exc:  # a bug must not vanish with the thread
+            self.result = f"unreachable: the approach planner failed: {exc!r}"
+
+
 class Approach:
     """The approach to the first node of the tube: straight, planned, or stuck.
 
     Args:
-        robot: the robot (for the planner, made on first use).
+        robot: the robot (for the planner, made on first use, or here when ``background``).
         config: the configuration (``dt``, ``horizon``, the ``approach_*`` fields).
         structure: the robot's structure (the velocity limits).
+        background: plan on a worker thread (:class:`PlanJob`) instead of in the tick.
     """
 
-    def __init__(self, robot: Robot, config: ExecutorConfig, structure: RobotStructure) -> None:
+    def __init__(
+        self,
+        robot: Robot,
+        config: ExecutorConfig,
+        structure: RobotStructure,
+        *,
+        background: bool = False,
+    ) -> None:
         self.robot = robot
         self.config = config
         self.structure = structure
+        self.background = background
         self._path: StraightApproach | ApproachPlan | None = None
         self._planner: ApproachPlanner | None = None
+        self._job: PlanJob | None = None
+        if background and config.approach_planner != "never":
+            from executor.planner import ApproachPlanner
+
+            self._planner = ApproachPlanner(robot, config)
         self._t = 0.0  # time since the path started [s]
         self._best = math.inf  # the tool's closest distance to the first node [m]
         self._best_t = 0.0  # when it got that close, or last moved [s]
@@ -125,9 +192,16 @@ class Approach:
         """The tool has arrived: drop the path."""
         self._path = None
 
+    @property
+    def planning(self) -> bool:
+        """A plan is being computed on the worker thread for this approach."""
+        return self._job is not None and self._job.wanted
+
     def reset(self) -> None:
         """Start over (a new tube): drop the path, and the planner may plan again."""
         self._path = None
+        if self._job is not None:
+            self._job.wanted = False
         self._planned_once = False
 
     def reference(
@@ -156,15 +230,19 @@ class Approach:
         """
         cfg = self.config
         goal = tube.mean[0]
+        if self.planning:
+            polled = self._plan_path(tube, q0, time, anchors, posture, tool)
+            if polled is None or isinstance(polled, str):
+                return self._waiting(polled, tool)
         path = self._path
         if path is None:
             self._t = 0.0
             self._best = math.inf
             self._best_t = time
             if cfg.approach_planner == "always":
-                planned = self._plan_path(tube, q0, time, anchors, posture)
-                if isinstance(planned, str):
-                    return planned
+                planned = self._plan_path(tube, q0, time, anchors, posture, tool)
+                if planned is None or isinstance(planned, str):
+                    return self._waiting(planned, tool)
                 path = planned
             else:
                 path = StraightApproach(tool, goal, cfg.approach_speed, cfg.approach_accel)
@@ -183,14 +261,26 @@ class Approach:
             may_plan = cfg.approach_planner != "never" and not self._planned_once
             if not (isinstance(path, StraightApproach) and may_plan):
                 return f"unreachable: the approach stalled {dist:.3f} m from the tube's first node"
-            planned = self._plan_path(tube, q0, time, anchors, posture)
-            if isinstance(planned, str):
-                return planned
+            planned = self._plan_path(tube, q0, time, anchors, posture, tool)
+            if planned is None or isinstance(planned, str):
+                return self._waiting(planned, tool)
             path = planned
         times = self._t + cfg.dt * np.arange(cfg.horizon + 1, dtype=np.float64)  # now, nodes
         if isinstance(path, StraightApproach):
             return ApproachReference(path.points(times), None)
         return ApproachReference(path.tool_at(times), path.q_at(times[1:]))
+
+    def _waiting(self, reason: str | None, tool: FloatArray) -> ApproachReference | str:
+        """While the worker plans, hold the tool where planning began; or why no plan exists.
+
+        ``tool``: the tool's position now [m], shape (3,), held while a dropped plan ends.
+        """
+        if reason is not None:
+            return reason
+        job = self._job
+        held = job.tool if job is not None and job.wanted else tool
+        means = np.repeat(held[None, :], self.config.horizon + 1, axis=0)
+        return ApproachReference(means, None)
 
     def _plan_path(
         self,
@@ -199,10 +289,31 @@ class Approach:
         time: float,
         anchors: FloatArray,
         posture: FloatArray | None,
-    ) -> ApproachPlan | str:
-        """Plan the approach with CasADi and follow it; the reason when no plan exists."""
+        tool: FloatArray,
+    ) -> ApproachPlan | str | None:
+        """Plan the approach with CasADi and follow it; the reason when no plan exists.
+
+        In the background: start the plan (or wait for a dropped one to end) and return None;
+        on a later tick, the finished plan (followed from then on) or its reason.
+        """
         from executor.planner import ApproachPlanner
 
+        if self.background:
+            job = self._job
+            if job is not None and job.is_alive():
+                return None
+            if job is not None and job.wanted:
+                self._job = None
+                if isinstance(job.result, str) or job.result is None:
+                    return job.result or "unreachable: the approach planner gave no result"
+                return self._follow(job.result, time)
+            assert self._planner is not None
+            self._planned_once = True
+            self._job = PlanJob(
+                self._planner, q0, tube.mean[0], tube.covariance[0], anchors, posture, tool
+            )
+            self._job.start()
+            return None
         self._planned_once = True
         try:
             if self._planner is None:
@@ -212,6 +323,10 @@ class Approach:
             )
         except (PlanningError, ReferenceSolveError) as exc:
             return f"unreachable: {exc}"
+        return self._follow(plan, time)
+
+    def _follow(self, plan: ApproachPlan, time: float) -> ApproachPlan:
+        """Follow ``plan`` from ``time`` [s] on."""
         self._path = plan
         self._t = 0.0
         self._best = math.inf

@@ -59,6 +59,9 @@ class Executor:
         config: the configuration.
         object_position: where the object to grasp is [m], shape (3,), or None to take it
             from the tube's environment.
+        plan_in_background: plan the approach on a worker thread, so that no tick waits
+            for CasADi (:class:`executor.approach.Approach`; a daemon's choice); the default
+            plans in the tick, deterministic in simulated time.
 
     Raises:
         TubeInputError: (and subclasses) for a tube that cannot be executed.
@@ -73,6 +76,7 @@ class Executor:
         config: ExecutorConfig | None = None,
         *,
         object_position: FloatArray | None = None,
+        plan_in_background: bool = False,
     ) -> None:
         self.robot = robot
         self.config = config if config is not None else ExecutorConfig()
@@ -83,7 +87,7 @@ class Executor:
         self._grasp = GraspGate(cfg)
         if object_position is not None:
             self._grasp.set_object_position(object_position)
-        self._approach = Approach(robot, cfg, s)
+        self._approach = Approach(robot, cfg, s, background=plan_in_background)
         self._watch = ProgressWatch(cfg, s)
         self._ff = FeedForward(s, cfg.dt)
         self._posture: FloatArray | None = None
@@ -122,6 +126,11 @@ class Executor:
     def approach_plan(self) -> ApproachPlan | None:
         """The CasADi-planned approach being followed, or None."""
         return self._approach.plan
+
+    @property
+    def approach_planning(self) -> bool:
+        """An approach plan is being computed on the worker thread (``plan_in_background``)."""
+        return self._approach.planning
 
     @property
     def tube(self) -> TubeData:

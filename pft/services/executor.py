@@ -415,7 +415,8 @@ def _default_factory(exec_config: Any) -> ControllerFactory:
         from executor.controller import Executor
         from pft.tubes import data_spec
 
-        executor = Executor(robot, data_spec(data), exec_config)
+        # the approach planner is built here, off the loop, and plans on its own thread
+        executor = Executor(robot, data_spec(data), exec_config, plan_in_background=True)
         executor.set_tube(data)  # the precomputed data, not the constructor's own copy
         return executor
 
