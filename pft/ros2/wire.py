@@ -414,6 +414,25 @@ class Ros2Node:
             self._next_entity += 1
             return ident
 
+    def _endpoint(
+        self, kind: Literal["publisher", "subscription"], topic: str, typename: str, qos: QoS
+    ) -> tuple[str, str, str]:
+        """A new entity's fully qualified topic, sample key and liveliness token key."""
+        fqn = fully_qualified_name(topic, self.namespace)
+        token = entity_token(
+            self.domain,
+            self.zid,
+            self.node_id,
+            self._entity_id(),
+            kind,
+            self.namespace,
+            self.name,
+            fqn,
+            typename,
+            qos,
+        )
+        return fqn, topic_key(self.domain, fqn, typename), token
+
     def publisher(self, topic: str, typename: str, qos: QoS = DEFAULT_QOS) -> Ros2Publisher:
         """A publisher of ``typename`` on ``topic`` (relative topics under the namespace)."""
         pub = Ros2Publisher(self, topic, typename, qos)
@@ -462,23 +481,9 @@ class Ros2Publisher:
     """
 
     def __init__(self, node: Ros2Node, topic: str, typename: str, qos: QoS) -> None:
-        self.fqn = fully_qualified_name(topic, node.namespace)
         self.typename = typename
         self.qos = qos
-        self.key = topic_key(node.domain, self.fqn, typename)
-        ident = node._entity_id()
-        self.token_key = entity_token(
-            node.domain,
-            node.zid,
-            node.node_id,
-            ident,
-            "publisher",
-            node.namespace,
-            node.name,
-            self.fqn,
-            typename,
-            qos,
-        )
+        self.fqn, self.key, self.token_key = node._endpoint("publisher", topic, typename, qos)
         self.gid = gid_of(self.token_key)
         self._seq = 0
         self._lock = threading.Lock()
@@ -583,23 +588,9 @@ class Ros2Subscriber:
         qos: QoS,
         on_reject: Callable[[str], None] | None = None,
     ) -> None:
-        self.fqn = fully_qualified_name(topic, node.namespace)
         self.typename = typename
         self.qos = qos
-        self.key = topic_key(node.domain, self.fqn, typename)
-        ident = node._entity_id()
-        self.token_key = entity_token(
-            node.domain,
-            node.zid,
-            node.node_id,
-            ident,
-            "subscription",
-            node.namespace,
-            node.name,
-            self.fqn,
-            typename,
-            qos,
-        )
+        self.fqn, self.key, self.token_key = node._endpoint("subscription", topic, typename, qos)
         self._callback = callback
         self._on_reject = on_reject
         self._lock = threading.Lock()
