@@ -52,7 +52,7 @@ from typing import Any, Final
 
 import numpy as np
 
-from benchmarks.common import print_table, write_json
+from benchmarks.common import print_table, run_timed, write_json
 from pft import bus, codec
 from pft.launcher import LoopbackSystem
 
@@ -459,10 +459,4 @@ def main(out_dir: Path, seconds: float | None = None) -> dict[str, Any]:
 
 
 if __name__ == "__main__":
-    import argparse
-
-    parser = argparse.ArgumentParser(prog="python -m benchmarks.bench_flood")
-    parser.add_argument("--seconds", type=float, default=None)
-    parser.add_argument("--out", type=Path, default=Path("bench_out"))
-    args = parser.parse_args()
-    main(args.out, args.seconds)
+    run_timed("bench_flood", main, f"{DEFAULT_SECONDS:g} s per phase")

@@ -39,7 +39,6 @@ The processes are started and stopped by :mod:`pft.launcher` (logs in a temporar
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
 import tempfile
@@ -53,7 +52,7 @@ from typing import Any, Final
 import numpy as np
 import zenoh
 
-from benchmarks.common import print_table, write_json
+from benchmarks.common import print_table, run_timed, write_json
 from pft import bus, codec
 from pft.launcher import STOP_TIMEOUT, LoopbackSystem
 
@@ -391,8 +390,4 @@ def main(out_dir: Path, seconds: float | None = None) -> dict[str, Any]:
 
 
 if __name__ == "__main__":
-    _parser = argparse.ArgumentParser(prog="python -m benchmarks.bench_soak", description=__doc__)
-    _parser.add_argument("--seconds", type=float, default=None, help="duration (default 600)")
-    _parser.add_argument("--out", type=Path, default=Path("bench_out"))
-    _args = _parser.parse_args()
-    main(_args.out, _args.seconds)
+    run_timed("bench_soak", main, f"default {DEFAULT_SECONDS:g} s")

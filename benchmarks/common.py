@@ -81,3 +81,20 @@ def write_json(out_dir: Path, name: str, result: dict[str, Any]) -> Path:
     payload = {"benchmark": name, "machine": machine(), **result}
     path.write_text(json.dumps(payload, indent=2) + "\n", encoding="utf-8")
     return path
+
+
+def run_timed(name: str, main: Callable[[Path, float | None], object], default: str) -> None:
+    """The command line of a benchmark that runs for a time: ``--seconds`` and ``--out``.
+
+    Args:
+        name: the module's stem (``bench_flood``).
+        main: its ``main(out_dir, seconds)``.
+        default: what ``--seconds`` is when not given, for the help.
+    """
+    import argparse
+
+    parser = argparse.ArgumentParser(prog=f"python -m benchmarks.{name}")
+    parser.add_argument("--seconds", type=float, default=None, help=f"duration ({default})")
+    parser.add_argument("--out", type=Path, default=Path("bench_out"))
+    args = parser.parse_args()
+    main(args.out, args.seconds)
