@@ -52,7 +52,8 @@ def _legend(ax: Any, shapes: bool, support: bool) -> None:
     if support:
         handles += [
             Patch(facecolor="#2ca02c", alpha=0.35, edgecolor="#1d6b1d", label="support polygon"),
-            Line2D([], [], color="#1d6b1d", marker="o", linestyle="", label="stance contacts (feet, wheels)"),
+            Line2D([], [], color="#1d6b1d", marker="o", linestyle="",
+                   label="stance contacts (feet, wheels)"),
             Line2D([], [], color="#9467bd", marker="*", linestyle="--", markersize=9,
                    label="centre of mass, and its ground projection"),
         ]  # fmt: skip
