@@ -79,8 +79,18 @@ def test_idle_without_a_tube(daemon):
 def test_malformed_tubes_are_rejected_and_the_daemon_goes_on(daemon, task):
     session, inbox, system = daemon
     _, tube = task
-    session.put("pft/athlete/tube", b'{"schema": "pft.tube/1", "label": ')
-    msg = inbox.wait_status(lambda m: m.extra.get("tubes_rejected") == 1)
+    # the daemon is alive once its tube subscription is declared; the router may still be taking
+    # that declaration from the preparer's own session, so the first put is repeated until seen
+    for _ in range(10):
+        session.put("pft/athlete/tube", b'{"schema": "pft.tube/1", "label": ')
+        try:
+            msg = inbox.wait_status(lambda m: m.extra.get("tubes_rejected", 0) >= 1, timeout=2.0)
+            break
+        except AssertionError:
+            continue
+    else:
+        raise AssertionError("the daemon counted none of 10 malformed tubes")
+    first = msg.extra["tubes_rejected"]
     assert msg.status.mode == "idle"
     assert msg.status.last_error.startswith("tube rejected, keeping no tube: pft tube: ")
     assert "invalid JSON" in msg.extra["tube_rejected"]
@@ -88,7 +98,7 @@ def test_malformed_tubes_are_rejected_and_the_daemon_goes_on(daemon, task):
     obj = json.loads(tube_to_json(tube))
     obj["covariance"][7] = [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0]]
     session.put("pft/athlete/tube", json.dumps(obj).encode())
-    msg = inbox.wait_status(lambda m: m.extra.get("tubes_rejected") == 2)
+    msg = inbox.wait_status(lambda m: m.extra.get("tubes_rejected") == first + 1)
     assert "covariance" in msg.extra["tube_rejected"] and "7" in msg.extra["tube_rejected"]
     assert msg.extra["tubes"] == 0 and system.running("executor")
 
