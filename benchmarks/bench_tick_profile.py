@@ -92,18 +92,15 @@ def _targets() -> list[tuple[str, Any, str]]:
         ("targets, safety", controller.Executor, "_targets"),
         ("status", controller.Executor, "_report"),
     ]
-    for module in (joint_limits, stance, tube_rows):
-        for value in vars(module).values():
-            if isinstance(value, type) and "compute" in vars(value):
-                out.append(
-                    (f"constraint: {getattr(value, 'name', value.__name__)}", value, "compute")
-                )
-    for module in (tracking, braking, posture, smoothness, slack):
-        for value in vars(module).values():
-            if isinstance(value, type) and "compute" in vars(value):
-                out.append(
-                    (f"objective: {getattr(value, 'name', value.__name__)}", value, "compute")
-                )
+    for kind, modules in (
+        ("constraint", (joint_limits, stance, tube_rows)),
+        ("objective", (tracking, braking, posture, smoothness, slack)),
+    ):
+        for module in modules:
+            for value in vars(module).values():
+                if isinstance(value, type) and "compute" in vars(value):
+                    term = getattr(value, "name", value.__name__)
+                    out.append((f"{kind}: {term}", value, "compute"))
     return out
 
 
