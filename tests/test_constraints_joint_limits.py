@@ -262,3 +262,23 @@ def test_a_lagging_servo_stays_inside_with_the_lag_modelled() -> None:
     assert max(tool_out, other_out) > 1e-3  # the lag carries it past: the failure modelled
     tool_in, other_in = _lagged_run(servo_lag=0.05, tau=0.05)
     assert tool_in <= 1e-9 and other_in <= 1e-9
+
+
+def test_feasible_with_the_rest_point_outside() -> None:
+    """A joint inside its limit but moving at it faster than its lag can absorb (rest point
+    beyond the limit) keeps a feasible QP; the plan moves it back, never further out."""
+    s, lay = _structure(), _layout()
+    qp = QP(
+        lay.n,
+        [JointLimitConstraint(s, lay, servo_lag=0.05)],
+        [SmoothnessObjective(s, lay, 1e-3, 1e-3, 0.0), PostureObjective(s, lay, 0.0)],
+        {"eps_abs": 1e-8, "eps_rel": 1e-8, "max_iter": 50000},
+    )
+    q0, v_ref = np.array([0.99, 0.99]), np.array([0.0, 0.0])
+    problem = _problem(s, lay, q0, v_ref, target=3.0)
+    problem.v_joints = np.array([0.5, 0.5])  # rest point 0.99 + 0.025 > 1
+    sol = qp.solve(problem, _lin(lay))
+    assert sol.found, sol.status
+    dq = lay.tool_block(sol.x)[:, 0]
+    assert np.all(dq <= 1e-6)  # braking from v_ref = 0 takes it nowhere: it may not go up
+    assert sol.x[lay.omega][0] <= 1e-6
