@@ -106,7 +106,7 @@ class _Live:
     def _pft(self, session: Any, spec: Any, robot: Any) -> None:
         """Subscriptions to pft's keys: state (the tool), environment, command (gripper)."""
         from learner.errors import LearnerError
-        from learner.io.environment_file import environment_from_json
+        from learner.io.environment_request import request_from_json
         from pft import codec
 
         keys = bus.Keys(str(robot.name))
@@ -122,7 +122,7 @@ class _Live:
 
         def on_environment(sample: Any) -> None:
             try:
-                env = environment_from_json(sample.payload.to_bytes(), keys.environment)
+                env = request_from_json(sample.payload.to_bytes(), keys.environment).environment
             except LearnerError:
                 return
             with self.lock:

@@ -13,10 +13,10 @@
   (``pft/<robot>/pause``).
 
 A file is read and checked by the decoder its receiver uses (:func:`learner.io.tube_file.read_tube`,
-:func:`learner.io.environment_file.read_environment`), so a wrong file is one line naming the
-file and what is wrong, exit status 2, and nothing is sent. The message is put once a receiver
-subscribes to the key (up to ``--wait`` seconds); when none does, nothing is lost silently:
-exit status 1 and a line saying nobody listens.
+:func:`learner.io.environment_request.read_request`, ``"via"`` too), so a wrong file is one
+line naming the file and what is wrong, exit status 2, and nothing is sent. The message is
+put once a receiver subscribes to the key (up to ``--wait`` seconds); when none does, nothing
+is lost silently: exit status 1 and a line saying nobody listens.
 """
 
 from __future__ import annotations
@@ -141,10 +141,10 @@ def message(args: argparse.Namespace, name: str) -> tuple[str, str, bytes, str |
 
         return "tube", keys.tube, tube_to_json(read_tube(args.file)), TUBE_ENCODING
     if args.what == "environment":
-        from learner.io.environment_file import environment_to_json, read_environment
+        from learner.io.environment_request import read_request
 
-        env = read_environment(args.file, allow_empty=True)
-        return "environment", keys.environment, environment_to_json(env), "application/json"
+        read_request(args.file)  # checked here: the file's own bytes go out, "via" and all
+        return "environment", keys.environment, Path(args.file).read_bytes(), "application/json"
     if args.what == "push":
         return "disturb", keys.disturb, _push_payload(args), "application/json"
     from pft.services.executor import encode_pause

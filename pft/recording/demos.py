@@ -517,7 +517,7 @@ def take_from_bag(bag: Any, spec: DemoSpec, robot: Any, label: str, name: str) -
             decode, or the take cannot be made (a source never seen, ...), naming the bag.
     """
     from learner.errors import LearnerError
-    from learner.io.environment_file import environment_from_json
+    from learner.io.environment_request import request_from_json
     from pft.recording import topics as rec_topics
     from pft.recording.errors import RecordingError
     from pft.ros2 import messages
@@ -574,7 +574,7 @@ def take_from_bag(bag: Any, spec: DemoSpec, robot: Any, label: str, name: str) -
                     builder.tf(t, msg)
                 elif kind == "environment":
                     try:
-                        env = environment_from_json(msg.data.encode(), m.topic)
+                        env = request_from_json(msg.data.encode(), m.topic).environment
                     except LearnerError as exc:
                         raise RecordingError(bag.path, str(exc), m.topic) from exc
                     builder.environment(t, env)

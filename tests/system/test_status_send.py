@@ -168,10 +168,13 @@ def test_send_checks_files_and_options_before_joining_the_bus(tmp_path):
     bad_tube.write_text('{"schema": "pft.tube/1"}')
     bad_env = tmp_path / "env.json"
     bad_env.write_text('{"box": [1, 2], "bin": [1, 2, 3]}')
+    bad_via = tmp_path / "via.json"
+    bad_via.write_text('{"box": [1, 2], "via": [{"phase": 2.0, "point": [0, 0]}]}')
     cases = [
         (["tube", str(tmp_path / "missing.json")], "missing.json: cannot read the file"),
         (["tube", str(bad_tube)], str(bad_tube)),
         (["environment", str(bad_env)], str(bad_env)),
+        (["environment", str(bad_via)], "via"),
         (["push", "tool_force", "--force", "0", "nan", "0", "--duration", "1"], "force[1]"),
         (["push", "joint_impulse", "--joints", "a", "b", "--delta-v", "1"], "delta_v"),
     ]
@@ -187,3 +190,17 @@ def test_send_checks_files_and_options_before_joining_the_bus(tmp_path):
         assert done.returncode == 2, (args, done.stderr)
         (line,) = done.stderr.splitlines()
         assert line.startswith("pft send: error: ") and named in line, line
+
+
+def test_an_environment_with_via_points_is_sent_as_written(tmp_path):
+    """What the learner takes (``"via"`` too) is what ``pft send environment`` sends."""
+    import argparse
+
+    from pft.commands.send import message
+
+    env = tmp_path / "env.json"
+    text = '{"box": [1.0, 2.0], "via": [{"phase": 0.5, "point": [0.5, 1.0]}]}'
+    env.write_text(text)
+    topic, key, payload, encoding = message(argparse.Namespace(what="environment", file=env), "ur5")
+    assert (topic, key, encoding) == ("environment", "pft/ur5/environment", "application/json")
+    assert payload == text.encode()
