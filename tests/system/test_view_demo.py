@@ -85,19 +85,9 @@ def test_demo_with_the_view(tmp_path: Path):
                 page = browser.new_page(viewport={"width": 1280, "height": 800})
                 page.goto(url)
                 page.get_by_text("mode tracking").wait_for(timeout=90_000)
-                # until the page's lighting has settled (the mean's exact blue shows; a
-                # loaded machine takes a while), then the path's own colours must show
-                deadline = time.monotonic() + 90.0
-                green = mean = 0
-                while time.monotonic() < deadline and (green < 30 or mean < 20):
-                    time.sleep(1.0)
-                    shot = page.screenshot(timeout=90_000)
-                    green = path_pixels(shot)
-                    mean = colour_pixels(shot, [MEAN_COLOUR])
-                (tmp_path / "demo_view.png").write_bytes(shot)
-                assert green >= 30, f"no executed path in {tmp_path / 'demo_view.png'}"
-                assert page.get_by_text("learner up · executor up · robot up").count() == 1
-                # pft status --once prints the mode of the running demo
+                page.get_by_text("learner up · executor up · robot up").wait_for(timeout=30_000)
+                # while the demo runs (it may end while the page settles): pft status --once
+                # prints its mode
                 status = subprocess.run(
                     pft_command("status", "--once", "--connect", endpoint),
                     capture_output=True,
@@ -111,6 +101,17 @@ def test_demo_with_the_view(tmp_path: Path):
                 # machine makes it decelerating for a moment)
                 assert line.startswith("athlete t=") and line.split()[3] in MODES, line
                 assert line.endswith("| learner up, executor up, robot up")
+                # until the page's lighting has settled (the mean's exact blue shows; a
+                # loaded machine takes a while), then the path's own colours must show
+                deadline = time.monotonic() + 90.0
+                green = mean = 0
+                while time.monotonic() < deadline and (green < 30 or mean < 20):
+                    time.sleep(1.0)
+                    shot = page.screenshot(timeout=90_000)
+                    green = path_pixels(shot)
+                    mean = colour_pixels(shot, [MEAN_COLOUR])
+                (tmp_path / "demo_view.png").write_bytes(shot)
+                assert green >= 30, f"no executed path in {tmp_path / 'demo_view.png'}"
             finally:
                 browser.close()
         rest, _ = demo.communicate(timeout=200)
