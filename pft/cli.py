@@ -24,6 +24,8 @@ import sys
 from collections.abc import Sequence
 from typing import Protocol, cast
 
+from pft.parent import die_with_launcher
+
 # subcommand -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "import-lasa": ("pft.commands.import_lasa", "convert LASA .mat files to demo CSVs"),
@@ -113,6 +115,7 @@ def version() -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``pft``; returns the process exit status (0 success, 2 user error)."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    die_with_launcher()
     available = _available()
     parser = argparse.ArgumentParser(
         prog="pft", description="Probabilistic flow tubes: learn, adapt, execute."

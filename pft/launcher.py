@@ -39,6 +39,7 @@ import zenoh
 
 from pft import bus
 from pft.errors import PftError
+from pft.parent import LAUNCHER_PID
 
 T = TypeVar("T")
 
@@ -159,7 +160,8 @@ class Processes:
                 stdout=log,
                 stderr=subprocess.STDOUT,
                 stdin=subprocess.DEVNULL,
-                env=dict(os.environ, PYTHONUNBUFFERED="1"),
+                # the process ends when this one does, however it ends (pft.parent)
+                env=dict(os.environ, PYTHONUNBUFFERED="1", **{LAUNCHER_PID: str(os.getpid())}),
                 cwd=cwd,
                 start_new_session=True,
             )
