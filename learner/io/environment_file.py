@@ -272,6 +272,17 @@ def read_environment(
         EnvironmentFileError: the file cannot be read or is not a valid environment; the
             message starts with the path.
     """
+    data = read_capped(path, max_bytes)
+    return environment_from_json(data, str(path), allow_empty=allow_empty, max_bytes=max_bytes)
+
+
+def read_capped(path: str | Path, max_bytes: int) -> bytes:
+    """The bytes of an environment (or request) file of at most ``max_bytes`` bytes.
+
+    Raises:
+        EnvironmentFileError: the file is larger or cannot be read; the message starts with
+            the path.
+    """
     p = Path(path)
     try:
         size = p.stat().st_size
@@ -279,10 +290,9 @@ def read_environment(
             raise EnvironmentFileError(
                 f"{path}: {size} bytes is more than the limit of {max_bytes} bytes"
             )
-        data = p.read_bytes()
+        return p.read_bytes()
     except OSError as exc:
         raise EnvironmentFileError(f"{path}: cannot read the file: {exc.strerror or exc}") from exc
-    return environment_from_json(data, str(path), allow_empty=allow_empty, max_bytes=max_bytes)
 
 
 def environment_to_obj(env: Environment) -> dict[str, Any]:

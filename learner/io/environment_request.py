@@ -26,6 +26,7 @@ from learner.io.environment_file import (
     DEFAULT_MAX_BYTES,
     VIA_KEY,
     environment_from_obj,
+    read_capped,
 )
 from learner.io.safe_json import json_kind
 
@@ -120,14 +121,5 @@ def read_request(
         EnvironmentFileError: the file cannot be read or is not a valid request; the
             message starts with the path.
     """
-    p = Path(path)
-    try:
-        size = p.stat().st_size
-        if size > max_bytes:
-            raise EnvironmentFileError(
-                f"{path}: {size} bytes is more than the limit of {max_bytes} bytes"
-            )
-        data = p.read_bytes()
-    except OSError as exc:
-        raise EnvironmentFileError(f"{path}: cannot read the file: {exc.strerror or exc}") from exc
+    data = read_capped(path, max_bytes)
     return request_from_json(data, str(path), allow_empty=allow_empty, max_bytes=max_bytes)
