@@ -11,7 +11,8 @@ forwarded to the daemon and meets the daemon's own transport.
    the limit and drops it. The daemon never sees it (nothing counted), the link stays up (the
    daemon's liveliness token is never withdrawn) and the control loop runs on.
 3. A valid tube after that is switched to, and the commands never stopped: at least 45 in
-   every second, none more than 150 ms apart, every one within the joint limits.
+   every second, none more than 150 ms apart (or a period more than the robot's states, which
+   this process, the router, also carries), every one within the joint limits.
 
 The daemon takes its tubes on a session of its own (a link of its own), so its liveliness
 token, on the control session, says the control link stayed up; the valid tube arriving says
@@ -63,7 +64,7 @@ def test_payloads_beyond_the_cap_and_beyond_the_transport_limit(scenes, tmp_path
     block = zenoh.CongestionControl.BLOCK  # the router's own queue must not drop it first
     with LoopbackSystem(tmp_path / "logs", config_file=config) as system:
         session = system.session
-        rec = fn.Recorder(session)
+        rec = fn.Recorder(session, states=True)
         session.liveliness().declare_subscriber(fn.KEYS.alive("executor"), on_alive)
         fn.serve_tube(session, first.tube_bytes)
         system.start("sim", fn.sim_argv(system.port, first))
@@ -110,8 +111,16 @@ def test_payloads_beyond_the_cap_and_beyond_the_transport_limit(scenes, tmp_path
     times = rec.command_times(t0, t_end)
     hz = fn.rate_windows(times, t0, t_end)
     gap = max(fn.gaps(times))
+    with rec.lock:
+        state_times = [s.arrival for s in rec.states if t0 <= s.arrival < t_end]
+    state_gap = max(fn.gaps(state_times))
     assert min(hz) >= 45, hz
-    assert gap <= 0.15, f"a gap of {1e3 * gap:.0f} ms between commands"
+    # this process is the router and puts the 20 MiB itself: while it moves them it may hold
+    # back the robot's states as well, and then there is nothing to answer; the executor must
+    # add no more than a period to the states' own largest gap
+    assert gap <= max(0.15, state_gap + fn.DT), (
+        f"a gap of {1e3 * gap:.0f} ms between commands (states {1e3 * state_gap:.0f} ms)"
+    )
     stale = [
         m.status.last_error
         for _, m in rec.status_messages(t0)
@@ -124,7 +133,8 @@ def test_payloads_beyond_the_cap_and_beyond_the_transport_limit(scenes, tmp_path
         f"FIGURE oversize: {cap + 1}-byte tube rejected by the cap ('{reason}'); 20 MiB tube "
         f"dropped by the daemon's transport (limit {bus.max_message_size()} bytes), link kept; "
         f"valid tube switched to {t_switch - t_valid:.2f} s after its put; commands per 1-s "
-        f"window {min(hz)}-{max(hz)}, largest gap {1e3 * gap:.0f} ms"
+        f"window {min(hz)}-{max(hz)}, largest gap {1e3 * gap:.0f} ms (states {1e3 * state_gap:.0f} "
+        "ms)"
     )
 
 
