@@ -400,6 +400,16 @@ def _serve_query(service: LearnerService, key: str, query: zenoh.Query) -> None:
         query.drop()
 
 
+FIRST_PUT_WAIT: Final = 2.0
+"""How long the first tube waits for a subscriber to be known before it is put anyway [s]."""
+
+
+def _matching(publisher: zenoh.Publisher) -> bool:
+    """Whether a subscriber of the publisher's key is known (zenoh's stub says bool)."""
+    status: Any = publisher.matching_status
+    return bool(status.matching)
+
+
 def run_learner(
     options: bus.BusOptions,
     settings: LearnerSettings,
@@ -444,6 +454,14 @@ def run_learner(
         markers = None if settings.ros2 is None else _TubeMarkers(session, settings.ros2)
         try:
             if first is not None:
+                # a client's put goes where the router's subscriptions are known to be: right
+                # after the session opens that may not be known yet, and the one put of the
+                # first tube was lost to a subscriber that was there (the demo's recording)
+                deadline = time.monotonic() + FIRST_PUT_WAIT
+                while not _matching(publisher) and time.monotonic() < deadline:
+                    if flag.is_set():
+                        break
+                    time.sleep(0.01)
                 publisher.put(first)
                 if recording is not None:
                     recording.tube(first)
