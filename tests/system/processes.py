@@ -8,6 +8,7 @@ Imported by the tests (pytest puts ``tests/system/`` on ``sys.path``); ``conftes
 
 - :func:`annotate`: every process's output tail as a note of a test's failure.
 - :class:`Samples`: the payloads the processes put on a key, as they arrive.
+- :func:`query`: every reply to a query, ``("ok", bytes)`` or ``("err", text)``.
 """
 
 from __future__ import annotations
@@ -66,3 +67,16 @@ class Samples:
                     f"got {len(self.items)}"
                 )
             return list(self.items)
+
+
+def query(
+    session: zenoh.Session, selector: str, payload: bytes | None = None
+) -> list[tuple[str, object]]:
+    """Every reply to ``session.get(selector, payload)``: ``("ok", bytes)`` or ``("err", text)``."""
+    out: list[tuple[str, object]] = []
+    for reply in session.get(selector, payload=payload, timeout=10.0):
+        if reply.ok is not None:
+            out.append(("ok", reply.ok.payload.to_bytes()))
+        else:
+            out.append(("err", reply.err.payload.to_string()))
+    return out

@@ -5,7 +5,7 @@ import time
 
 import numpy as np
 import pytest
-from processes import Samples
+from processes import Samples, query
 
 from learner.io.environment_file import environment_to_json, write_environment
 from learner.io.tube_file import tube_from_json
@@ -28,16 +28,6 @@ def start_learner(system, root, *extra):
     """``pft learner`` of the demonstrations in ``root``, a client of the system's router."""
     argv = system.client("learner", "--demos", str(root / "demos"), "--no-progress", *extra)
     system.start("learner", argv)
-
-
-def query(session, selector, payload=None):
-    out = []
-    for reply in session.get(selector, payload=payload, timeout=10.0):
-        if reply.ok is not None:
-            out.append(("ok", reply.ok.payload.to_bytes()))
-        else:
-            out.append(("err", reply.err.payload.to_string()))
-    return out
 
 
 def test_publishes_adapts_answers_and_stops(scene, system):

@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 import pytest
-from processes import Samples
+from processes import Samples, query
 
 from learner.io.environment_file import environment_to_obj, write_environment
 from learner.io.tube_file import tube_from_json
@@ -20,16 +20,6 @@ def scene(tmp_path_factory):
     env = box_task.random_environment(np.random.default_rng(5))
     write_environment(root / "env.json", env)
     return root, env
-
-
-def query(session, selector, payload=None):
-    out = []
-    for reply in session.get(selector, payload=payload, timeout=10.0):
-        if reply.ok is not None:
-            out.append(("ok", reply.ok.payload.to_bytes()))
-        else:
-            out.append(("err", reply.err.payload.to_string()))
-    return out
 
 
 def _sd(tube):
